@@ -258,7 +258,7 @@ pub struct EstimateOutput {
     /// `[roll, pitch, yaw]` (rad), `R = Rz(roll)·Ry(pitch)·Rx(yaw)` (eq. 1).
     pub rpy: [f64; 3],
     /// RMS reprojection error (pixels).
-    pub reprojection_rms_px: f64,
+    pub reprojection_rms_px: Option<f64>,
     /// Iterations the method used.
     pub iterations: usize,
 }

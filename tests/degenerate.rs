@@ -45,7 +45,10 @@ fn assert_error_or_finite(results: &[(Method, Result<PoseEstimate, EstimateError
     for (m, r) in results {
         if let Ok(est) = r {
             assert!(pose_is_finite(&est.camera_from_target), "{m}: non-finite pose");
-            assert!(est.reprojection_rms_px.is_finite(), "{m}: non-finite RMS");
+            assert!(
+                est.reprojection_rms_px.is_none_or(f64::is_finite),
+                "{m}: non-finite RMS"
+            );
             for p in object {
                 assert!((est.camera_from_target * p).z > 0.0, "{m}: a point behind the camera");
             }

@@ -93,7 +93,11 @@ fn overflowing_reprojection_is_an_error_not_an_infinite_rms() {
     ];
     for m in Method::ALL {
         match make_estimator(m, &EstimatorParams::default(), 0.04).estimate(&k, &object, &image) {
-            Ok(e) => assert!(e.reprojection_rms_px.is_finite(), "{m}: RMS {}", e.reprojection_rms_px),
+            Ok(e) => assert!(
+                e.reprojection_rms_px.is_none_or(f64::is_finite),
+                "{m}: RMS {:?}",
+                e.reprojection_rms_px
+            ),
             Err(e) => {
                 if matches!(m, Method::Epnp | Method::EpnpGn) {
                     assert!(matches!(e, EstimateError::InvalidInput { .. }), "{m}: {e}");

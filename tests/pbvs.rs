@@ -158,7 +158,7 @@ fn check_invariants(run: &Run, lower: &[f64], upper: &[f64]) {
         );
         if let Some(e) = &s.estimate {
             assert!(
-                finite_pose(&e.camera_from_target) && e.reprojection_rms_px.is_finite(),
+                finite_pose(&e.camera_from_target) && e.reprojection_rms_px.is_none_or(f64::is_finite),
                 "{at}: estimate"
             );
         }
@@ -715,7 +715,7 @@ fn step_bits(s: &PbvsStep) -> Vec<u64> {
     }
     if let Some(e) = &s.estimate {
         b.extend(pose_bits(&e.camera_from_target));
-        b.extend(bits(&[e.reprojection_rms_px, e.iterations as f64]));
+        b.extend(bits(&[e.reprojection_rms_px.unwrap_or(-1.0), e.iterations as f64]));
     }
     if let Some(c) = &s.control {
         b.extend(bits(c.error.as_slice()));

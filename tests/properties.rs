@@ -93,7 +93,7 @@ proptest! {
             for (m, e) in estimators.iter_mut() {
                 if let Ok(est) = e.estimate(&k, &object, &img) {
                     prop_assert!(pose_is_finite(&est.camera_from_target), "{m}");
-                    prop_assert!(est.reprojection_rms_px.is_finite(), "{m}");
+                    prop_assert!(est.reprojection_rms_px.is_none_or(f64::is_finite), "{m}");
                 }
             }
         }

@@ -16,9 +16,13 @@
 //! prediction puts a feature behind the camera or an update turns non-finite, it
 //! re-initialises from the initialising estimator on that frame. With fewer than 4
 //! visible points it still updates (every point constrains the pose); with none it
-//! only predicts.
+//! only predicts, and the estimate has no reprojection error (`None`). An update whose
+//! pose fails the final checks (points behind the camera) is refused and the prediction
+//! kept. Errors on the first frame (from the initialiser) name `ekf`.
 
-use super::{check_input, finish, Epnp, EpnpParams, EstimateError, PoseEstimate, PoseEstimator, Posit, PositParams};
+use super::{
+    check_input, finish, renamed, Epnp, EpnpParams, EstimateError, PoseEstimate, PoseEstimator, Posit, PositParams,
+};
 use crate::camera::Intrinsics;
 use crate::geometry::{pose_from_vector, rotation_from_rpy, vector_from_pose, Pose, PoseVector};
 use nalgebra::{DMatrix, DVector, Matrix6, Point2, Point3, Rotation3, SMatrix, SVector, Vector3, Vector6};
@@ -292,36 +296,61 @@ impl PoseEstimator for Ekf {
         image_points: &[Point2<f64>],
     ) -> Result<PoseEstimate, EstimateError> {
         if self.state.is_none() {
-            let first = self.initial_estimate(intrinsics, object_points, image_points)?;
-            self.initialise(&first.camera_from_target);
-            return Ok(PoseEstimate { iterations: 0, ..first });
+            return self.start(intrinsics, object_points, image_points);
         }
         check_input("ekf", 0, intrinsics, object_points, image_points)?;
         self.predict();
-        if !object_points.is_empty() && !self.update(intrinsics, object_points, image_points) {
+        if object_points.is_empty() {
+            // prediction only: no measurement, so no reprojection error
+            let pose = self
+                .state
+                .as_ref()
+                .map(|(x, _)| Ekf::pose_of(x))
+                .ok_or(EstimateError::NotInitialised { method: "ekf" })?;
+            return Ok(PoseEstimate {
+                camera_from_target: pose,
+                reprojection_rms_px: None,
+                iterations: 0,
+            });
+        }
+        let predicted = self.state;
+        if !self.update(intrinsics, object_points, image_points) {
             // diverged or degenerate: start again from a fresh estimate
             self.state = None;
-            let first = self.initial_estimate(intrinsics, object_points, image_points)?;
-            self.initialise(&first.camera_from_target);
-            return Ok(PoseEstimate { iterations: 0, ..first });
+            return self.start(intrinsics, object_points, image_points);
         }
         let pose = self
             .state
             .as_ref()
             .map(|(x, _)| Ekf::pose_of(x))
             .ok_or(EstimateError::NotInitialised { method: "ekf" })?;
-        if object_points.is_empty() {
-            return Ok(PoseEstimate {
-                camera_from_target: pose,
-                reprojection_rms_px: 0.0,
-                iterations: 0,
-            });
+        let result = finish(intrinsics, pose, object_points, image_points, 1);
+        if result.is_err() {
+            // the update is refused (e.g. it puts points behind the camera): keep the
+            // prediction, as for a measurement that fails a gate
+            self.state = predicted;
         }
-        finish(intrinsics, pose, object_points, image_points, 1)
+        result
     }
 
     fn reset(&mut self) {
         self.state = None;
+    }
+}
+
+impl Ekf {
+    /// Initialise from the initialising estimator; its errors name `ekf`.
+    fn start(
+        &mut self,
+        intrinsics: &Intrinsics,
+        object_points: &[Point3<f64>],
+        image_points: &[Point2<f64>],
+    ) -> Result<PoseEstimate, EstimateError> {
+        let first = self
+            .initial_estimate(intrinsics, object_points, image_points)
+            .map_err(|e| renamed(e, "ekf"))?;
+        self.initialise(&first.camera_from_target);
+        Ok(PoseEstimate { iterations: 0, ..first })
     }
 }
 
@@ -435,5 +464,104 @@ mod tests {
         let img = vec![Point2::new(1.0, 2.0); 3];
         assert!(ekf.estimate(&k, &object[..3], &img).is_err());
         assert!(ekf.state().is_none());
+    }
+
+    /// The initialiser's errors on the first frame name the EKF, whichever initialiser.
+    #[test]
+    fn first_frame_errors_name_the_ekf() {
+        let k = Camera::default().intrinsics();
+        let cube = Target::cube(0.1).points3();
+        let img = vec![Point2::new(1.0, 2.0); 3];
+        for init in [EkfInit::Epnp, EkfInit::Posit] {
+            let mut ekf = Ekf::new(
+                EkfParams {
+                    init,
+                    ..EkfParams::default()
+                },
+                0.04,
+            );
+            let err = ekf.estimate(&k, &cube[..3], &img).unwrap_err();
+            assert_eq!(
+                err,
+                EstimateError::InsufficientCorrespondences {
+                    method: "ekf",
+                    required: 4,
+                    actual: 3
+                },
+                "{init:?}"
+            );
+            assert!(err.to_string().starts_with("ekf needs"), "{err}");
+        }
+        // POSIT refuses a coplanar first frame: the error names the EKF too
+        let face = &cube[..4];
+        let truth = pose_from_vector(&PoseVector::new(0.0, 0.0, 0.5, 0.1, 0.2, 0.3));
+        let image: Vec<Point2<f64>> = face.iter().map(|p| k.project(&(truth * p))).collect();
+        let mut ekf = Ekf::new(
+            EkfParams {
+                init: EkfInit::Posit,
+                ..EkfParams::default()
+            },
+            0.04,
+        );
+        assert_eq!(
+            ekf.estimate(&k, face, &image),
+            Err(EstimateError::CoplanarPoints { method: "ekf" })
+        );
+    }
+
+    /// A frame without any visible point only predicts: the estimate is the prediction
+    /// and has no reprojection error (not 0.0, which the metrics would average in).
+    #[test]
+    fn prediction_only_frames_have_no_reprojection_error() {
+        let k = Camera::default().intrinsics();
+        let cube = Target::cube(0.1).points3();
+        let truth = pose_from_vector(&PoseVector::new(0.01, 0.02, 0.6, 0.1, 0.2, 0.3));
+        let image: Vec<Point2<f64>> = cube.iter().map(|p| k.project(&(truth * p))).collect();
+        let mut ekf = Ekf::new(EkfParams::default(), 0.04);
+        let first = ekf.estimate(&k, &cube, &image).unwrap();
+        assert!(first.reprojection_rms_px.is_some());
+        let mut predicted = ekf.clone();
+        predicted.predict();
+        let blind = ekf.estimate(&k, &[], &[]).unwrap();
+        assert_eq!(blind.reprojection_rms_px, None);
+        assert_eq!(blind.iterations, 0);
+        assert_eq!(ekf.state(), predicted.state());
+        assert_eq!(blind.camera_from_target, Ekf::pose_of(&predicted.state().unwrap().0));
+        let seen = ekf.estimate(&k, &cube, &image).unwrap();
+        assert!(seen.reprojection_rms_px.is_some_and(|r| r.is_finite()));
+    }
+
+    /// An update whose pose puts a point behind the camera is an error, and the filter
+    /// keeps its prediction instead of the refused update.
+    #[test]
+    fn a_refused_update_keeps_the_prediction() {
+        let k = Camera::default().intrinsics();
+        // the cube 0.5 m ahead and one more point 3 mm in front of the camera
+        let start = pose_from_vector(&PoseVector::new(0.0, 0.0, 0.5, 0.0, 0.0, 0.0));
+        let mut object = Target::cube(0.1).points3();
+        object.push(Point3::new(0.02, 0.0, -0.497));
+        // the cube seen where it is, the extra point as if it were at 1 mm: the update
+        // linearises 1/z at 3 mm and overshoots through the camera plane
+        let mut image: Vec<Point2<f64>> = object[..8].iter().map(|p| k.project(&(start * p))).collect();
+        image.push(Point2::new(k.fx * 0.02 / 0.001 + k.cx, k.cy));
+        let mut ekf = Ekf::new(
+            EkfParams {
+                r: 1e-6,
+                ..EkfParams::default()
+            },
+            0.04,
+        );
+        ekf.initialise(&start);
+        let mut predicted = ekf.clone();
+        predicted.predict();
+        let mut updated = predicted.clone();
+        assert!(updated.update(&k, &object, &image), "the update itself succeeds");
+        let (x, _) = updated.state().unwrap();
+        assert!(
+            (Ekf::pose_of(x) * object[8]).z < 0.0,
+            "and puts the point behind the camera"
+        );
+        assert_eq!(ekf.estimate(&k, &object, &image), Err(EstimateError::BehindCamera));
+        assert_eq!(ekf.state(), predicted.state(), "the prediction is kept");
     }
 }

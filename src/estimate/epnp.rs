@@ -1292,7 +1292,8 @@ mod tests {
             "{}: dt {dt:e} m, dr {dr:e} rad for {truth:?}",
             est.name()
         );
-        assert!(e.reprojection_rms_px < 1e-4, "{}", e.reprojection_rms_px);
+        let rms = e.reprojection_rms_px.unwrap();
+        assert!(rms < 1e-4, "{rms}");
     }
 
     proptest! {
@@ -1439,7 +1440,7 @@ mod tests {
                 .collect();
             let a = epnp().estimate(&k, &cube, &image).unwrap();
             let b = epnp_gn().estimate(&k, &cube, &image).unwrap();
-            assert!(b.reprojection_rms_px <= a.reprojection_rms_px + 1e-12);
+            assert!(b.reprojection_rms_px.unwrap() <= a.reprojection_rms_px.unwrap() + 1e-12);
             iterations += b.iterations;
             for (acc, e) in [(&mut plain, &a), (&mut refined, &b)] {
                 let (dt, dr) = pose_distance(&e.camera_from_target, &truth);
@@ -1773,7 +1774,7 @@ mod tests {
             for est in [&mut epnp(), &mut epnp_gn()] {
                 if let Ok(e) = est.estimate(&k, object, pixels) {
                     assert!(crate::geometry::pose_is_finite(&e.camera_from_target));
-                    assert!(e.reprojection_rms_px.is_finite());
+                    assert!(e.reprojection_rms_px.is_some_and(f64::is_finite));
                 }
             }
         }

@@ -31,8 +31,9 @@ pub use posit::{Posit, PositParams, PositReference};
 pub struct PoseEstimate {
     /// The pose of the target in the camera frame (eq. 1).
     pub camera_from_target: Pose,
-    /// Root-mean-square reprojection error over the input points (pixels).
-    pub reprojection_rms_px: f64,
+    /// Root-mean-square reprojection error over the input points (pixels); `None` when
+    /// the estimate explains no measurement (the EKF's prediction-only frames).
+    pub reprojection_rms_px: Option<f64>,
     /// Iterations the method used (POSIT iterations, Gauss–Newton steps, EKF updates: 1).
     pub iterations: usize,
 }
@@ -248,9 +249,26 @@ pub fn finish(
     }
     Ok(PoseEstimate {
         camera_from_target,
-        reprojection_rms_px: rms,
+        reprojection_rms_px: Some(rms),
         iterations,
     })
+}
+
+/// The same error, naming `method` instead of the method that raised it (for estimators
+/// that delegate, like the EKF to its initialiser).
+pub fn renamed(error: EstimateError, method: &'static str) -> EstimateError {
+    match error {
+        EstimateError::InsufficientCorrespondences { required, actual, .. } => {
+            EstimateError::InsufficientCorrespondences {
+                method,
+                required,
+                actual,
+            }
+        }
+        EstimateError::CoplanarPoints { .. } => EstimateError::CoplanarPoints { method },
+        EstimateError::NotInitialised { .. } => EstimateError::NotInitialised { method },
+        other => other,
+    }
 }
 
 /// Parameters of every estimator, with the paper's values as defaults.

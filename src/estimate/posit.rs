@@ -233,7 +233,7 @@ mod tests {
             let est = Posit::new(PositParams::default()).estimate(&k, &object, &image).unwrap();
             let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
             prop_assert!(dt < 1e-6 && dr < 1e-6, "dt {dt} dr {dr} after {} iterations", est.iterations);
-            prop_assert!(est.reprojection_rms_px < 1e-6);
+            prop_assert!(est.reprojection_rms_px.unwrap() < 1e-6);
         }
     }
 

@@ -72,7 +72,7 @@ pub struct EstimatorMetrics {
     pub rms_error: ComponentValues,
     /// Largest absolute error per component (mm, degrees).
     pub max_error: ComponentValues,
-    /// Mean reprojection error (pixels).
+    /// Mean reprojection error (pixels) over the estimates that have one.
     pub mean_reprojection_px: f64,
     /// Median wall time per estimate (µs); machine-dependent, not compared across runs.
     pub median_time_us: f64,
@@ -84,21 +84,27 @@ pub struct ErrorAccumulator {
     sum_sq: [f64; 6],
     max_abs: [f64; 6],
     reprojection_sum: f64,
+    /// Estimates with a reprojection error (the EKF's prediction-only frames have none).
+    reprojected: usize,
     estimates: usize,
     failures: usize,
     times_ns: Vec<u64>,
 }
 
 impl ErrorAccumulator {
-    /// Add one estimate against the truth.
-    pub fn add(&mut self, estimate: &Pose, truth: &Pose, reprojection_px: f64, elapsed_ns: u64) {
+    /// Add one estimate against the truth; `reprojection_px` is `None` when the
+    /// estimate explains no measurement (it is then left out of the mean).
+    pub fn add(&mut self, estimate: &Pose, truth: &Pose, reprojection_px: Option<f64>, elapsed_ns: u64) {
         let e = pose_vector_error(&vector_from_pose(estimate), &vector_from_pose(truth));
         for i in 0..6 {
             let v = e[i] * report_scale(i);
             self.sum_sq[i] += v * v;
             self.max_abs[i] = self.max_abs[i].max(v.abs());
         }
-        self.reprojection_sum += reprojection_px;
+        if let Some(r) = reprojection_px {
+            self.reprojection_sum += r;
+            self.reprojected += 1;
+        }
         self.estimates += 1;
         self.times_ns.push(elapsed_ns);
     }
@@ -123,7 +129,7 @@ impl ErrorAccumulator {
             failures: self.failures,
             rms_error: ComponentValues::from_array(std::array::from_fn(|i| (self.sum_sq[i] / n).sqrt())),
             max_error: ComponentValues::from_array(self.max_abs),
-            mean_reprojection_px: self.reprojection_sum / n,
+            mean_reprojection_px: self.reprojection_sum / self.reprojected.max(1) as f64,
             median_time_us: median,
         }
     }
@@ -353,5 +359,25 @@ impl PbvsAccumulator {
             m.median_step_time_us = t.get(t.len() / 2).map(|x| *x as f64 / 1000.0).unwrap_or(0.0);
             self.runs.push(m);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Estimates without a reprojection error (the EKF's prediction-only frames) count
+    /// as estimates but stay out of the mean reprojection error.
+    #[test]
+    fn estimates_without_reprojection_stay_out_of_its_mean() {
+        let pose = Pose::identity();
+        let mut acc = ErrorAccumulator::default();
+        acc.add(&pose, &pose, Some(2.0), 10);
+        acc.add(&pose, &pose, None, 10);
+        acc.add(&pose, &pose, Some(4.0), 10);
+        let m = acc.finish();
+        assert_eq!(m.estimates, 3);
+        assert_eq!(m.mean_reprojection_px, 3.0);
+        assert_eq!(ErrorAccumulator::default().finish().mean_reprojection_px, 0.0);
     }
 }

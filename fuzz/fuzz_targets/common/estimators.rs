@@ -46,8 +46,8 @@ fn check(k: &Intrinsics, object: &[Point3<f64>], image: &[Point2<f64>]) {
             if let Ok(e) = est.estimate(k, object, image) {
                 assert!(pose_is_finite(&e.camera_from_target), "{m}: non-finite pose");
                 assert!(
-                    e.reprojection_rms_px.is_finite(),
-                    "{m}: non-finite RMS {}",
+                    e.reprojection_rms_px.is_none_or(f64::is_finite),
+                    "{m}: non-finite RMS {:?}",
                     e.reprojection_rms_px
                 );
                 for p in object {

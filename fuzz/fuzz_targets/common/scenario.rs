@@ -43,7 +43,7 @@ pub fn run_first_steps(scenario: &Scenario, steps: usize) {
             for r in &state.results {
                 if let Ok(e) = &r.outcome {
                     assert!(pose_is_finite(&e.camera_from_target));
-                    assert!(e.reprojection_rms_px.is_finite());
+                    assert!(e.reprojection_rms_px.is_none_or(f64::is_finite));
                 }
             }
             left -= 1;
