@@ -8,7 +8,9 @@
 //!
 //! - [`paper`]: the paper's law, eq. (24)–(28), servoing the flange in the desired
 //!   flange frame (with the task Jacobian of eq. 28 derived and corrected there).
-//! - [`camera_frame`]: the two camera-frame laws of Chaumette & Hutchinson (2006).
+//! - [`desired_camera_from_camera`] and [`camera_from_target`]: the two camera-frame
+//!   PBVS laws of Chaumette & Hutchinson (2006), c\*Mc and cMo; [`camera_twist`] maps
+//!   their camera twist to the flange.
 //! - [`gain`]: constant or adaptive λ.
 //! - [`joint_rates`]: damped least squares in controller angles, joint-limit holding,
 //!   direction-keeping saturation.
@@ -17,7 +19,9 @@
 //! `robot.apply_twist(&out.flange_twist_base, dt, &solver)`; stop when
 //! `tolerances.converged(&out)`.
 
-pub mod camera_frame;
+pub mod camera_from_target;
+pub mod camera_twist;
+pub mod desired_camera_from_camera;
 pub mod gain;
 pub mod joint_rates;
 pub mod paper;
@@ -105,10 +109,10 @@ pub enum ControlLaw {
     #[default]
     #[serde(rename = "paper")]
     Paper,
-    /// Camera-frame law with the translation of `c*Mc` ([`camera_frame::desired_camera_from_camera`]).
+    /// Camera-frame law with the translation of `c*Mc` ([`desired_camera_from_camera`]).
     #[serde(rename = "c*Mc", alias = "desired-camera-from-camera")]
     DesiredCameraFromCamera,
-    /// Camera-frame law with the translation of `cMo` ([`camera_frame::camera_from_target`]).
+    /// Camera-frame law with the translation of `cMo` ([`camera_from_target`]).
     #[serde(rename = "cMo", alias = "camera-from-target")]
     CameraFromTarget,
 }
@@ -119,6 +123,15 @@ impl ControlLaw {
         ControlLaw::Paper,
         ControlLaw::DesiredCameraFromCamera,
         ControlLaw::CameraFromTarget,
+    ];
+
+    /// Every name a scenario or the command line accepts (aliases included).
+    pub const NAMES: [&'static str; 5] = [
+        "paper",
+        "c*Mc",
+        "cMo",
+        "desired-camera-from-camera",
+        "camera-from-target",
     ];
 
     /// The serde / CLI name.
@@ -134,8 +147,8 @@ impl ControlLaw {
     pub fn compute(&self, inputs: &PbvsInputs, gain: &Gain) -> ControlOutput {
         match self {
             ControlLaw::Paper => paper::compute(inputs, gain),
-            ControlLaw::DesiredCameraFromCamera => camera_frame::desired_camera_from_camera(inputs, gain),
-            ControlLaw::CameraFromTarget => camera_frame::camera_from_target(inputs, gain),
+            ControlLaw::DesiredCameraFromCamera => desired_camera_from_camera::compute(inputs, gain),
+            ControlLaw::CameraFromTarget => camera_from_target::compute(inputs, gain),
         }
     }
 }
@@ -227,6 +240,65 @@ pub(crate) mod test_support {
             }
         };
         Pose::new(tr, axis * rng.random_range(0.0..max_angle))
+    }
+
+    /// The law converges with a free flyer from 20 random poses (true poses in the
+    /// loop, λ = 2, T = 0.04 s): after 400 steps both error norms are below 1e-9 and the
+    /// flange is at the desired pose.
+    pub(crate) fn converges_with_a_free_flyer(law: super::ControlLaw, seed: u64) {
+        use crate::robot::FreeFlyer;
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let gain = super::Gain::Constant(2.0);
+        for _ in 0..20 {
+            let scene = Scene {
+                base_from_target: random_pose(&mut rng, 0.5, 3.0),
+                flange_from_camera: random_pose(&mut rng, 0.1, 1.0),
+            };
+            let desired = random_pose(&mut rng, 0.5, 3.0);
+            let mut flyer = FreeFlyer::new(random_pose(&mut rng, 0.5, 2.5));
+            let e0 = law.compute(&scene.inputs(&flyer.base_from_flange, &desired), &gain);
+            let mut last = e0.clone();
+            for _ in 0..400 {
+                let out = law.compute(&scene.inputs(&flyer.base_from_flange, &desired), &gain);
+                last = out.clone();
+                flyer.integrate(&out.flange_twist_base, 0.04).unwrap();
+            }
+            assert!(
+                last.translation_error_m < 1e-9 && last.rotation_error_rad < 1e-9,
+                "{law:?}: {} m, {} rad (from {} m, {} rad)",
+                last.translation_error_m,
+                last.rotation_error_rad,
+                e0.translation_error_m,
+                e0.rotation_error_rad
+            );
+            // converged means the flange is at the desired pose
+            let d = desired.inverse() * flyer.base_from_flange;
+            assert!(d.translation.vector.norm() < 1e-8 && d.rotation.angle() < 1e-8);
+        }
+    }
+
+    /// In continuous time the law gives ė = −λe: check the first-order decay of one
+    /// small step from 20 random poses.
+    pub(crate) fn exponential_to_first_order(law: super::ControlLaw, seed: u64) {
+        use crate::robot::FreeFlyer;
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let gain = super::Gain::Constant(1.0);
+        let h = 1e-6;
+        for _ in 0..20 {
+            let scene = Scene {
+                base_from_target: random_pose(&mut rng, 0.5, 3.0),
+                flange_from_camera: random_pose(&mut rng, 0.1, 1.0),
+            };
+            let desired = random_pose(&mut rng, 0.5, 3.0);
+            let mut flyer = FreeFlyer::new(random_pose(&mut rng, 0.5, 2.5));
+            let a = law.compute(&scene.inputs(&flyer.base_from_flange, &desired), &gain);
+            flyer.integrate(&a.flange_twist_base, h).unwrap();
+            let b = law.compute(&scene.inputs(&flyer.base_from_flange, &desired), &gain);
+            let rate = (b.error - a.error) / h;
+            assert!((rate + a.error).norm() < 1e-4 * (1.0 + a.error.norm()), "{law:?}");
+        }
     }
 
     /// A fixed target and camera mount: true poses for the control laws.
