@@ -170,22 +170,37 @@ impl Observation {
         noise: &N,
         rng: &mut R,
     ) -> Observation {
-        let k = camera.intrinsics();
         let mut obs = Observation::default();
+        obs.capture_into(camera, points_camera, noise, rng);
+        obs
+    }
+
+    /// [`Observation::capture`] into this observation, reusing its buffers (a loop that
+    /// captures a frame per step allocates nothing once they have grown).
+    pub fn capture_into<R: Rng + ?Sized, N: NoiseModel + ?Sized>(
+        &mut self,
+        camera: &Camera,
+        points_camera: &[Point3<f64>],
+        noise: &N,
+        rng: &mut R,
+    ) {
+        let k = camera.intrinsics();
+        self.ids.clear();
+        self.pixels.clear();
+        self.outliers.clear();
         for (id, p) in points_camera.iter().enumerate() {
             if !(p.z > MIN_DEPTH) {
                 continue;
             }
             let (pixel, outlier) = noise.perturb(k.project(p), rng);
             if camera.in_image(&pixel) {
-                obs.ids.push(id);
-                obs.pixels.push(pixel);
+                self.ids.push(id);
+                self.pixels.push(pixel);
                 if outlier {
-                    obs.outliers.push(id);
+                    self.outliers.push(id);
                 }
             }
         }
-        obs
     }
 
     /// Number of visible features.

@@ -12,6 +12,8 @@ use crate::target::Target;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub mod pbvs;
+
 /// A scenario error: the file, the field's path in it, and what was expected. It
 /// displays as one line: control characters (a newline in a field name, say) are
 /// escaped.
@@ -754,8 +756,8 @@ impl Scenario {
                 "expected exactly one experiment section: `pose_estimation` or `pbvs`".into(),
             ));
         }
-        if let Some(pbvs) = &self.pbvs {
-            crate::sim::pbvs::validate(self, pbvs, file)?;
+        if let Some(spec) = &self.pbvs {
+            pbvs::validate(self, spec, file)?;
         }
         if let Some(pe) = &self.pose_estimation {
             positive("pose_estimation.duration", pe.duration)?;

@@ -118,7 +118,7 @@ fn simulate(s: &Scenario) -> (PbvsSetup, Vec<Run>) {
     assert_eq!(c.runs.len(), setup.runs.len());
     for (run, end) in c.runs.iter().zip(&ends) {
         assert_eq!(&run.end, end);
-        check_invariants(run, &lower, &upper);
+        check_invariants(&setup, run, &lower, &upper);
     }
     (setup, c.runs)
 }
@@ -127,7 +127,7 @@ fn finite_pose(p: &Pose) -> bool {
     p.translation.vector.iter().all(|x| x.is_finite()) && p.rotation.coords.iter().all(|x| x.is_finite())
 }
 
-fn check_invariants(run: &Run, lower: &[f64], upper: &[f64]) {
+fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) {
     let name = run.name();
     assert_eq!(run.end.steps, run.steps.len(), "{name}: step count");
     assert!(!run.steps.is_empty(), "{name}: no step");
@@ -147,7 +147,14 @@ fn check_invariants(run: &Run, lower: &[f64], upper: &[f64]) {
             finite_pose(&s.base_from_camera) && finite_pose(&s.camera_from_target),
             "{at}"
         );
-        assert!(s.link_frames.iter().all(finite_pose), "{at}: link frames");
+        let frames = setup.link_frames(s);
+        assert_eq!(frames.len(), setup.link_count() + 1, "{at}: link frames");
+        assert!(frames.iter().all(finite_pose), "{at}: link frames");
+        let flange = frames.last().expect("the flange frame");
+        assert!(
+            pose_distance(flange, &s.base_from_flange).0 < 1e-12,
+            "{at}: the last frame is the flange"
+        );
         assert!(
             s.true_error.0.is_finite() && s.true_error.1.is_finite(),
             "{at}: true error"

@@ -80,7 +80,7 @@ pub fn figure_entries(setup: &PbvsSetup, recording: &str) -> Vec<FigureEntry> {
 
 /// The blueprint: scene and image(s) beside Figures 11–16; the arm; the errors; the scenario.
 pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
-    let links = setup.start.link_frames().len() - 1;
+    let links = setup.link_count();
     let figures: Vec<_> = FIGURES
         .iter()
         .map(|&(_, _, e, t)| TimeSeriesView::new(t).with_origin(format!("/plots/{e}")).into())
@@ -152,6 +152,7 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
 pub struct PbvsRecorder<'a> {
     rec: &'a RecordingStream,
     scenario: &'a Scenario,
+    setup: &'a PbvsSetup,
     links: usize,
     /// The last step at which the shared series (desired, limits) were logged.
     shared_until: Option<usize>,
@@ -164,12 +165,12 @@ pub struct PbvsRecorder<'a> {
 
 impl<'a> PbvsRecorder<'a> {
     /// Log what does not change and get ready for the runs.
-    pub fn new(rec: &'a RecordingStream, scenario: &'a Scenario, setup: &PbvsSetup) -> Result<Self, RecordError> {
+    pub fn new(rec: &'a RecordingStream, scenario: &'a Scenario, setup: &'a PbvsSetup) -> Result<Self, RecordError> {
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         rec.log_static("world/target", &transform(&setup.base_from_target))?;
         rec.log_static("world/target", &rerun::TransformAxes3D::new(0.05))?;
         log_target(rec, "world/target", &scenario.target(), TRUTH_COLOR, 0.002, false)?;
-        let links = setup.start.link_frames().len() - 1;
+        let links = setup.link_count();
         for &(_, _, entity, _) in &FIGURES {
             log_series_style(rec, &format!("plots/{entity}/desired"), "desired", TRUTH_COLOR)?;
         }
@@ -220,6 +221,7 @@ impl<'a> PbvsRecorder<'a> {
         Ok(PbvsRecorder {
             rec,
             scenario,
+            setup,
             links,
             shared_until: None,
             trails: Vec::new(),
@@ -256,12 +258,12 @@ impl<'a> PbvsRecorder<'a> {
         let rgb = rerun::Color::from_rgb(color[0], color[1], color[2]);
         set_time(rec, s.step, s.time);
         // the arm: the chain of link transforms, and the links between joint origins
-        for i in 1..s.link_frames.len() {
-            let parent_from_child = s.link_frames[i - 1].inverse() * s.link_frames[i];
+        let link_frames = self.setup.link_frames(s);
+        for i in 1..link_frames.len() {
+            let parent_from_child = link_frames[i - 1].inverse() * link_frames[i];
             rec.log(link_path(name, i), &transform(&parent_from_child))?;
         }
-        let origins: Vec<[f32; 3]> = s
-            .link_frames
+        let origins: Vec<[f32; 3]> = link_frames
             .iter()
             .chain(std::iter::once(&s.base_from_camera))
             .map(|f| {

@@ -1,0 +1,451 @@
+//! The `pbvs` section of a scenario, checked and resolved into the core's types: the arm
+//! (its DH table and limits), the start and desired robot models, the camera mount, the
+//! target's pose, the law, gain, solver and tolerances.
+//!
+//! Validation lives here, with the scenario: [`resolve`] checks every field and returns
+//! a [`ResolvedPbvs`], or the first problem as a [`ScenarioError`] naming the field.
+//! The simulation (`sim::pbvs::setup`) builds its experiment from a resolved section;
+//! nothing here calls into the simulation.
+
+use super::{ConfigurationSpec, PbvsSpec, RobotKind, Scenario, ScenarioError, MAX_STEPS};
+use crate::control::{ControlLaw, Gain, JointRateSolver, Tolerances};
+use crate::geometry::Pose;
+use crate::robot::{catalyst5t, ArmRobot, DhLink, FreeFlyer, JointLimits, RobotModel, SerialArm};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The most links of a scenario's `dh` arm.
+pub const MAX_LINKS: usize = 32;
+
+/// The random-start stream's seed offset: the start has a stream of its own, so drawing
+/// it does not change the pixel noise.
+const START_STREAM: u64 = 0x5eed_57a7_0000_0001;
+
+/// A checked `pbvs` section in the core's types.
+#[derive(Debug, Clone)]
+pub struct ResolvedPbvs {
+    /// The robot at its start configuration (a random start drawn from the seed).
+    pub start: RobotModel,
+    /// The robot at its desired configuration.
+    pub desired: RobotModel,
+    /// The eye-in-hand mount T_C^E.
+    pub flange_from_camera: Pose,
+    /// The target in the base frame.
+    pub base_from_target: Pose,
+    /// The control law.
+    pub law: ControlLaw,
+    /// Its gain.
+    pub gain: Gain,
+    /// The joint-rate solve.
+    pub solver: JointRateSolver,
+    /// Stopping tolerances.
+    pub tolerances: Tolerances,
+    /// The step limit.
+    pub max_steps: usize,
+}
+
+fn field_err(file: &str, field: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError {
+        file: file.to_string(),
+        field: field.to_string(),
+        message: message.into(),
+    }
+}
+
+fn degrees(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|d| d.to_radians()).collect()
+}
+
+/// Check the `pbvs` section (called by [`Scenario::validate`]).
+pub fn validate(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<(), ScenarioError> {
+    resolve(scenario, spec, file).map(|_| ())
+}
+
+/// Check the `pbvs` section and resolve it; errors name the field.
+pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<ResolvedPbvs, ScenarioError> {
+    let arm = build_arm(spec, file)?;
+    let flange_from_camera = match &spec.mount {
+        Some(m) => {
+            m.check("pbvs.mount", file)?;
+            m.pose()
+        }
+        None => catalyst5t::flange_from_camera(),
+    };
+    spec.target_pose.check("pbvs.target_pose", file)?;
+    let base_from_target = spec.target_pose.pose();
+    let law: ControlLaw = spec.law.parse().map_err(|e: crate::control::ControlError| {
+        let hint = match super::nearest_name(&spec.law, ControlLaw::NAMES) {
+            Some(best) => format!("; did you mean `{best}`?"),
+            None => String::new(),
+        };
+        field_err(file, "pbvs.law", format!("{e}{hint}"))
+    })?;
+    spec.gain
+        .validate()
+        .map_err(|e| field_err(file, "pbvs.gain", e.to_string()))?;
+    // the discrete loop shrinks the error by (1 − λT) per step: λT ≥ 2 diverges
+    let lambda_max = match spec.gain {
+        Gain::Constant(l) => l,
+        Gain::Adaptive(a) => a.zero.max(a.infinity),
+    };
+    if !(lambda_max * scenario.period < 2.0) {
+        return Err(field_err(
+            file,
+            "pbvs.gain",
+            format!(
+                "λ·period = {lambda_max}·{} = {:.3}; expected below 2 (the discrete loop's error is multiplied by 1 − λ·period each step and diverges beyond)",
+                scenario.period,
+                lambda_max * scenario.period
+            ),
+        ));
+    }
+    spec.solver
+        .validate()
+        .map_err(|e| field_err(file, "pbvs.solver", e.to_string()))?;
+    let tolerances = Tolerances {
+        translation_m: spec.tolerances.translation_m,
+        rotation_rad: spec.tolerances.rotation_deg.to_radians(),
+    };
+    tolerances
+        .validate()
+        .map_err(|e| field_err(file, "pbvs.tolerances", e.to_string()))?;
+    if spec.max_steps == 0 || spec.max_steps > MAX_STEPS {
+        return Err(field_err(
+            file,
+            "pbvs.max_steps",
+            format!("expected 1 to {MAX_STEPS}, got {}", spec.max_steps),
+        ));
+    }
+    let desired = configuration(&arm, &spec.desired, "pbvs.desired", file)?.ok_or_else(|| {
+        field_err(
+            file,
+            "pbvs.desired",
+            "the desired configuration must be given, not random",
+        )
+    })?;
+    if !target_in_view(
+        scenario,
+        &desired.base_from_flange(),
+        &flange_from_camera,
+        &base_from_target,
+        0.0,
+    ) {
+        return Err(field_err(
+            file,
+            "pbvs.desired",
+            "the whole target must be in view at the desired configuration",
+        ));
+    }
+    let start = match configuration(&arm, &spec.start, "pbvs.start", file)? {
+        Some(s) => s,
+        None => random_start(scenario, spec, &desired, &flange_from_camera, &base_from_target, file)?,
+    };
+    if !target_in_view(
+        scenario,
+        &start.base_from_flange(),
+        &flange_from_camera,
+        &base_from_target,
+        0.0,
+    ) {
+        return Err(field_err(
+            file,
+            "pbvs.start",
+            "the whole target must be in view at the start",
+        ));
+    }
+    Ok(ResolvedPbvs {
+        start,
+        desired,
+        flange_from_camera,
+        base_from_target,
+        law,
+        gain: spec.gain,
+        solver: spec.solver,
+        tolerances,
+        max_steps: spec.max_steps,
+    })
+}
+
+/// Build the arm a scenario describes (`None` for the free flyer).
+fn build_arm(spec: &PbvsSpec, file: &str) -> Result<Option<SerialArm>, ScenarioError> {
+    let r = &spec.robot;
+    let (links, default_limits) = match r.model {
+        RobotKind::FreeFlyer => {
+            if !r.links.is_empty() || r.lower_deg.is_some() || r.upper_deg.is_some() || r.max_speed_deg_s.is_some() {
+                return Err(field_err(file, "pbvs.robot", "the free flyer takes no links or limits"));
+            }
+            return Ok(None);
+        }
+        RobotKind::Catalyst5t => {
+            if !r.links.is_empty() {
+                return Err(field_err(
+                    file,
+                    "pbvs.robot.links",
+                    "the Catalyst-5T has its own DH table; use model `dh` for yours",
+                ));
+            }
+            (catalyst5t::links(), Some(catalyst5t::limits()))
+        }
+        RobotKind::Dh => {
+            if r.links.is_empty() {
+                return Err(field_err(
+                    file,
+                    "pbvs.robot.links",
+                    "expected at least one DH link with model `dh`",
+                ));
+            }
+            if r.links.len() > MAX_LINKS {
+                return Err(field_err(
+                    file,
+                    "pbvs.robot.links",
+                    format!("expected at most {MAX_LINKS} links, got {}", r.links.len()),
+                ));
+            }
+            let mut links = Vec::new();
+            for (i, l) in r.links.iter().enumerate() {
+                for (name, v) in [
+                    ("alpha_deg", l.alpha_deg),
+                    ("a", l.a),
+                    ("d", l.d),
+                    ("theta_offset_deg", l.theta_offset_deg),
+                ] {
+                    if !v.is_finite() {
+                        return Err(field_err(
+                            file,
+                            &format!("pbvs.robot.links[{i}].{name}"),
+                            format!("expected a finite number, got {v}"),
+                        ));
+                    }
+                }
+                links.push(DhLink {
+                    alpha: l.alpha_deg.to_radians(),
+                    a: l.a,
+                    d: l.d,
+                    theta_offset: l.theta_offset_deg.to_radians(),
+                });
+            }
+            (links, None)
+        }
+    };
+    let n = links.len();
+    let base = default_limits.clone();
+    let pick = |given: &Option<Vec<f64>>,
+                name: &str,
+                default: Option<Vec<f64>>,
+                fallback: f64|
+     -> Result<Vec<f64>, ScenarioError> {
+        match given {
+            Some(v) => {
+                if v.len() != n {
+                    return Err(field_err(
+                        file,
+                        &format!("pbvs.robot.{name}"),
+                        format!("expected {n} values, one per joint, got {}", v.len()),
+                    ));
+                }
+                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(field_err(
+                        file,
+                        &format!("pbvs.robot.{name}[{i}]"),
+                        "expected a finite number",
+                    ));
+                }
+                Ok(degrees(v))
+            }
+            None => Ok(default.unwrap_or_else(|| vec![fallback; n])),
+        }
+    };
+    let lower = pick(
+        &r.lower_deg,
+        "lower_deg",
+        base.as_ref().map(|l| l.lower().to_vec()),
+        -std::f64::consts::PI,
+    )?;
+    let upper = pick(
+        &r.upper_deg,
+        "upper_deg",
+        base.as_ref().map(|l| l.upper().to_vec()),
+        std::f64::consts::PI,
+    )?;
+    let speed = pick(
+        &r.max_speed_deg_s,
+        "max_speed_deg_s",
+        base.as_ref().map(|l| l.max_speed().to_vec()),
+        std::f64::consts::PI,
+    )?;
+    let c = base
+        .as_ref()
+        .map(|l| l.controller_from_dh().clone())
+        .unwrap_or_else(|| DMatrix::identity(n, n));
+    let limits = JointLimits::new(lower, upper, speed, c).map_err(|e| {
+        use crate::robot::RobotError;
+        let field = match &e {
+            RobotError::InvalidLimits { joint, .. } => format!(
+                "pbvs.robot.{}[{joint}]",
+                if r.lower_deg.is_some() {
+                    "lower_deg"
+                } else {
+                    "upper_deg"
+                }
+            ),
+            RobotError::InvalidSpeed { joint, .. } => format!("pbvs.robot.max_speed_deg_s[{joint}]"),
+            _ => "pbvs.robot".to_string(),
+        };
+        field_err(file, &field, e.to_string())
+    })?;
+    SerialArm::new(links, limits)
+        .map(Some)
+        .map_err(|e| field_err(file, "pbvs.robot", e.to_string()))
+}
+
+/// True when every target point is in the camera's image at this flange pose, at least
+/// `margin_px` from the border.
+pub fn target_in_view(
+    scenario: &Scenario,
+    base_from_flange: &Pose,
+    mount: &Pose,
+    base_from_target: &Pose,
+    margin_px: f64,
+) -> bool {
+    let camera_from_target = (base_from_flange * mount).inverse() * base_from_target;
+    let k = scenario.camera.intrinsics();
+    let [w, h] = scenario.camera.size();
+    scenario.target().points3().iter().all(|p| {
+        let pc = camera_from_target * p;
+        if !(pc.z > crate::camera::MIN_DEPTH) {
+            return false;
+        }
+        let px = k.project(&pc);
+        px.x >= margin_px && px.x < w - margin_px && px.y >= margin_px && px.y < h - margin_px
+    })
+}
+
+/// A configuration of the robot; `Ok(None)` for a random start (drawn later, around the
+/// desired configuration).
+fn configuration(
+    arm: &Option<SerialArm>,
+    spec: &ConfigurationSpec,
+    field: &str,
+    file: &str,
+) -> Result<Option<RobotModel>, ScenarioError> {
+    let given = [
+        spec.q_deg.is_some(),
+        spec.flange.is_some(),
+        spec.random_spread_deg.is_some(),
+    ];
+    if given.iter().filter(|g| **g).count() != 1 {
+        return Err(field_err(
+            file,
+            field,
+            "expected exactly one of `q_deg`, `flange`, `random_spread_deg`",
+        ));
+    }
+    match (arm, spec) {
+        (Some(arm), ConfigurationSpec { q_deg: Some(q), .. }) => {
+            if q.len() != arm.dof() {
+                return Err(field_err(
+                    file,
+                    &format!("{field}.q_deg"),
+                    format!("expected {} joint angles, got {}", arm.dof(), q.len()),
+                ));
+            }
+            if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+                return Err(field_err(
+                    file,
+                    &format!("{field}.q_deg[{i}]"),
+                    "expected a finite number",
+                ));
+            }
+            let q = degrees(q);
+            if let Some(&j) = arm.limits().violations(&q, crate::robot::LIMIT_TOLERANCE).first() {
+                let c = arm.limits().controller_angles(&q);
+                return Err(field_err(
+                    file,
+                    &format!("{field}.q_deg[{j}]"),
+                    format!(
+                        "joint J{} is at {:.2}° in controller angles, outside its limits {:.1}°…{:.1}°",
+                        j + 1,
+                        c[j].to_degrees(),
+                        arm.limits().lower()[j].to_degrees(),
+                        arm.limits().upper()[j].to_degrees()
+                    ),
+                ));
+            }
+            let robot = ArmRobot::new(arm.clone(), &q)
+                .map_err(|e| field_err(file, &format!("{field}.q_deg"), e.to_string()))?;
+            Ok(Some(RobotModel::Arm(robot)))
+        }
+        (None, ConfigurationSpec { flange: Some(p), .. }) => {
+            p.check(&format!("{field}.flange"), file)?;
+            Ok(Some(RobotModel::FreeFlyer(FreeFlyer::new(p.pose()))))
+        }
+        (
+            _,
+            ConfigurationSpec {
+                random_spread_deg: Some(s),
+                ..
+            },
+        ) => {
+            if arm.is_none() {
+                return Err(field_err(
+                    file,
+                    &format!("{field}.random_spread_deg"),
+                    "random starts are for arms; give `flange` for the free flyer",
+                ));
+            }
+            if !(s.is_finite() && *s > 0.0 && *s <= 180.0) {
+                return Err(field_err(
+                    file,
+                    &format!("{field}.random_spread_deg"),
+                    format!("expected 0 < spread ≤ 180 degrees, got {s}"),
+                ));
+            }
+            Ok(None)
+        }
+        (Some(_), _) => Err(field_err(file, field, "an arm's configuration is given as `q_deg`")),
+        (None, _) => Err(field_err(
+            file,
+            field,
+            "the free flyer's configuration is given as `flange`",
+        )),
+    }
+}
+
+/// A seeded random start within the spread of the desired configuration, within limits
+/// and with the whole target in view (20 px from the border).
+fn random_start(
+    scenario: &Scenario,
+    spec: &PbvsSpec,
+    desired: &RobotModel,
+    mount: &Pose,
+    base_from_target: &Pose,
+    file: &str,
+) -> Result<RobotModel, ScenarioError> {
+    let RobotModel::Arm(arm_robot) = desired else {
+        return Err(field_err(file, "pbvs.start", "random starts are for arms"));
+    };
+    let spread = spec.start.random_spread_deg.unwrap_or(0.0).to_radians();
+    let arm = arm_robot.arm();
+    let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed ^ START_STREAM);
+    for _ in 0..10_000 {
+        let q: Vec<f64> = arm_robot
+            .q()
+            .iter()
+            .map(|q| q + rng.random_range(-spread..=spread))
+            .collect();
+        if !arm.limits().within_limits(&q, 0.0) {
+            continue;
+        }
+        if target_in_view(scenario, &arm.base_from_flange(&q), mount, base_from_target, 20.0) {
+            if let Ok(r) = ArmRobot::new(arm.clone(), &q) {
+                return Ok(RobotModel::Arm(r));
+            }
+        }
+    }
+    Err(field_err(
+        file,
+        "pbvs.start.random_spread_deg",
+        "no configuration within the spread keeps the joints within limits and the target in view (10000 draws)",
+    ))
+}
