@@ -183,6 +183,42 @@ mod tests {
         }
     }
 
+    /// The printed matrix of eq. (1) evaluated outside vservo and typed in, so that the
+    /// check does not share an expression with the implementation: (ø, α, φ) = (30°,
+    /// 45°, 60°) by hand in Python's `math`, 15 decimals; and the elementary rotations,
+    /// which say which axis each angle turns about (roll about the optical axis z).
+    #[test]
+    fn eq1_matrix_at_given_angles_matches_values_computed_independently() {
+        let r = rotation_from_rpy(30f64.to_radians(), 45f64.to_radians(), 60f64.to_radians());
+        #[rustfmt::skip]
+        let expected = Matrix3::new(
+            0.612372435695795, 0.280330085889911, 0.739198919740117,
+            0.353553390593274, 0.739198919740117, -0.573223304703363,
+            -0.707106781186547, 0.612372435695795, 0.353553390593274,
+        );
+        assert!((r.matrix() - expected).abs().max() < 1e-14, "{}", r.matrix());
+        let quarter = FRAC_PI_2;
+        #[rustfmt::skip]
+        let cases = [
+            // roll 90°: x turns onto y, about z
+            ((quarter, 0.0, 0.0), Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)),
+            // pitch 90°: z turns onto x, about y
+            ((0.0, quarter, 0.0), Matrix3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0)),
+            // yaw 90°: y turns onto z, about x
+            ((0.0, 0.0, quarter), Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)),
+            // roll then pitch: Rz(90°)·Ry(90°), the order of eq. (1)
+            ((quarter, quarter, 0.0), Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0)),
+        ];
+        for ((ro, al, ph), m) in cases {
+            let r = rotation_from_rpy(ro, al, ph);
+            assert!(
+                (r.matrix() - m).abs().max() < 1e-15,
+                "({ro}, {al}, {ph}): {}",
+                r.matrix()
+            );
+        }
+    }
+
     #[test]
     fn rpy_round_trip() {
         for i in 0..200 {

@@ -109,6 +109,11 @@ fn a_killed_run_leaves_no_file_under_the_final_name() {
     while !temporary_path(&out).exists() && start.elapsed().as_secs() < 20 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    assert!(
+        temporary_path(&out).exists(),
+        "the run never started writing {}",
+        temporary_path(&out).display()
+    );
     std::thread::sleep(std::time::Duration::from_millis(300));
     assert!(
         child.try_wait().unwrap().is_none(),
@@ -117,6 +122,12 @@ fn a_killed_run_leaves_no_file_under_the_final_name() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!out.exists(), "a killed run left {}", out.display());
+    // SIGKILL gives no chance to clean up: the partial file is what remains
+    assert!(
+        temporary_path(&out).exists(),
+        "the partial recording {} is gone: was the run killed mid-write?",
+        temporary_path(&out).display()
+    );
 }
 
 #[test]

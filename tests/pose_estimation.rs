@@ -77,6 +77,11 @@ fn paper_recording_reads_back_with_every_series() {
     }
 }
 
+/// The recorded truth is the path written in `scenarios/paper_pose_estimation.json`,
+/// evaluated here from the file's numbers (not through `SinusoidPath`, the generator the
+/// recorder used): X(t) = 0.08·sin(2πt/10), Y(t) = 0.06·sin(2πt/8 + 90°),
+/// Z(t) = 0.6 + 0.15·sin(2πt/12), roll(t) = 30°·sin(2πt/10), pitch(t) = 20°·sin(2πt/7 +
+/// 45°), yaw(t) = 25°·sin(2πt/9 + 30°), every 0.04 s for 10 s.
 #[test]
 fn truth_series_is_the_scenario_path() {
     let scenario = paper_scenario();
@@ -84,13 +89,35 @@ fn truth_series_is_the_scenario_path() {
     let out = dir.path().join("p.rrd");
     run_scenario(&scenario, &Sink::Save(out.clone())).unwrap();
     let summary = read_recording(&out).unwrap();
-    let path = &scenario.pose_estimation.as_ref().unwrap().path;
-    let x = &summary.scalars["/plots/fig05_x/truth"];
-    let roll = &summary.scalars["/plots/fig08_roll/truth"];
-    for (i, ((_, xv), (_, rv))) in x.iter().zip(roll).enumerate() {
-        let w = path.pose_vector(i as f64 * scenario.period);
-        assert!((xv - w[0]).abs() < 1e-12);
-        assert!((rv - w[3].to_degrees()).abs() < 1e-9);
+    let tau = std::f64::consts::TAU;
+    let expected: [(&str, Box<dyn Fn(f64) -> f64>); 6] = [
+        ("/plots/fig05_x/truth", Box::new(|t| 0.08 * (tau * t / 10.0).sin())),
+        (
+            "/plots/fig06_y/truth",
+            Box::new(|t| 0.06 * (tau * t / 8.0 + 90f64.to_radians()).sin()),
+        ),
+        (
+            "/plots/fig07_z/truth",
+            Box::new(|t| 0.6 + 0.15 * (tau * t / 12.0).sin()),
+        ),
+        ("/plots/fig08_roll/truth", Box::new(|t| 30.0 * (tau * t / 10.0).sin())),
+        (
+            "/plots/fig09_pitch/truth",
+            Box::new(|t| 20.0 * (tau * t / 7.0 + 45f64.to_radians()).sin()),
+        ),
+        (
+            "/plots/fig10_yaw/truth",
+            Box::new(|t| 25.0 * (tau * t / 9.0 + 30f64.to_radians()).sin()),
+        ),
+    ];
+    for (entity, f) in &expected {
+        let series = &summary.scalars[*entity];
+        assert_eq!(series.len(), 251, "{entity}: one value per frame of 10 s at 25 Hz");
+        for (i, (_, v)) in series.iter().enumerate() {
+            let t = i as f64 * 0.04;
+            // 1e-9: the recorded value went through RPY → rotation → RPY (measured ≤ 1e-13)
+            assert!((v - f(t)).abs() < 1e-9, "{entity} at t = {t}: {v} against {}", f(t));
+        }
     }
 }
 
