@@ -179,12 +179,21 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
                 .joint_rates
                 .iter()
                 .chain(&m.controller_rates)
-                .chain(m.achieved_twist_base.iter());
+                .chain(m.achieved_twist_base.iter())
+                .chain(m.least_squares_residual.iter())
+                .chain(m.limited_twist_base.iter());
             assert!(all.copied().all(f64::is_finite), "{at}: motion");
             assert!(
                 m.saturation_scale > 0.0 && m.saturation_scale <= 1.0,
                 "{at}: saturation scale"
             );
+            assert!(m.limit_scale >= 0.0 && m.limit_scale <= 1.0, "{at}: limit scale");
+            assert!(
+                m.clamped.is_empty(),
+                "{at}: joints {:?} clamped, not stopped",
+                m.clamped
+            );
+            check_residual(setup, s, m, &at);
         }
         // the controller's angles never leave the limits
         assert_eq!(s.controller_q.len(), lower.len(), "{at}");
@@ -209,6 +218,67 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
         assert!(s.motion.is_some(), "{name} step {}: no motion before the end", s.step);
     }
     assert!(run.last().motion.is_none(), "{name}: the last step moved");
+}
+
+/// The damped least-squares rates `Σ σ/(σ² + μ²)·v·uᵀẋ` by SVD (the solver uses a
+/// Cholesky factorisation: an independent route).
+fn svd_dls(j: &nalgebra::DMatrix<f64>, twist: &nalgebra::Vector6<f64>, damping: f64) -> nalgebra::DVector<f64> {
+    let svd = j.clone().svd(true, true);
+    let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let tw = nalgebra::DVector::from_column_slice(twist.as_slice());
+    let mut x = nalgebra::DVector::zeros(j.ncols());
+    for (k, &sv) in svd.singular_values.iter().enumerate() {
+        x += v_t.row(k).transpose() * (sv / (sv * sv + damping) * u.column(k).dot(&tw));
+    }
+    x
+}
+
+/// The motion's residual is `ẋ − J·q̇` for the damped least-squares rates computed here
+/// independently, the achieved twist is `J·q̇` of the executed rates, and with nothing
+/// held, saturated or stopped `‖J·q̇ − ẋ‖` of the executed rates is the residual.
+fn check_residual(setup: &PbvsSetup, s: &PbvsStep, m: &vservo::robot::MotionReport, at: &str) {
+    let RobotModel::Arm(a) = &setup.start else {
+        assert_eq!(
+            m.least_squares_residual,
+            nalgebra::Vector6::zeros(),
+            "{at}: the free flyer executes all"
+        );
+        assert_eq!(m.achieved_twist_base, m.commanded_twist_base, "{at}");
+        return;
+    };
+    let arm = a.arm();
+    let j = arm.jacobian(&s.q);
+    let jd = nalgebra::DMatrix::from_fn(6, j.ncols(), |r, c| j[(r, c)]);
+    let twist = m.commanded_twist_base;
+    assert_eq!(
+        twist,
+        s.control.as_ref().unwrap().flange_twist_base,
+        "{at}: the law's twist is commanded"
+    );
+    // controller rates ċ = C·q̇ and J_c = J·C⁻¹: the least-squares problem in ċ
+    let jc = &jd * arm.limits().dh_from_controller();
+    let free = svd_dls(&jc, &twist, setup.solver.damping);
+    let r = twist - nalgebra::Vector6::from_column_slice((&jc * &free).as_slice());
+    let scale = 1.0 + twist.norm();
+    assert!(
+        (m.least_squares_residual - r).norm() <= 1e-9 * scale,
+        "{at}: residual {} vs {r}",
+        m.least_squares_residual
+    );
+    let achieved = &jd * nalgebra::DVector::from_column_slice(&m.joint_rates);
+    let achieved = nalgebra::Vector6::from_column_slice(achieved.as_slice());
+    assert!(
+        (achieved - m.achieved_twist_base).norm() <= 1e-12 * scale,
+        "{at}: achieved"
+    );
+    let sum = m.achieved_twist_base + m.least_squares_residual + m.limited_twist_base;
+    assert!((sum - twist).norm() <= 1e-12 * scale, "{at}: the parts add up");
+    if m.held.is_empty() && m.saturation_scale == 1.0 && m.limit_scale == 1.0 {
+        assert!(
+            ((achieved - twist).norm() - r.norm()).abs() <= 1e-9 * scale,
+            "{at}: ‖J·q̇ − ẋ‖"
+        );
+    }
 }
 
 fn pose_spec(p: &Pose) -> Value {

@@ -17,8 +17,17 @@
 //!    limit is driven outward. Held joints are reported, never silently dropped.
 //! 3. **Saturation keeping the direction**: when some `|ċ_j|` exceeds its maximum speed,
 //!    the whole vector is scaled by `s = min_j(max_speed_j / |ċ_j|)`, and `s` reported.
+//! 4. **Stopping at a position limit** ([`JointRateSolver::solve_step`], which knows the
+//!    step's length `dt`): when a joint would pass a limit within `dt`, the whole vector
+//!    is scaled (direction kept again) by `min_j(room_j / (|ċ_j|·dt))`, so that the
+//!    nearest joint arrives exactly on its limit instead of overshooting and being clamped;
+//!    at the next step it is held (2.) if still driven outward.
 //!
-//! The DH rates are `q̇ = C⁻¹·ċ`.
+//! The DH rates are `q̇ = C⁻¹·ċ`. The twist `ẋ` splits in three: what the rates produce
+//! (`J_c·ċ`), what no joint rates can produce ([`JointRates::least_squares_residual`],
+//! `ẋ − J_c·ċ_free` with `ċ_free` the damped least-squares solution with every joint
+//! free — for the 5-joint arm, the part of `ẋ` outside the Jacobian's range), and what
+//! holding, stopping at limits and saturation removed (the rest).
 
 use crate::robot::{RobotError, SerialArm};
 use nalgebra::{DMatrix, DVector, Matrix6xX, Vector6};
@@ -54,7 +63,7 @@ impl Default for JointRateSolver {
 /// The joint rates of one solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointRates {
-    /// Controller joint rates (rad/s), after holding and saturation.
+    /// Controller joint rates (rad/s), after holding, saturation and the limit stop.
     pub controller: DVector<f64>,
     /// DH joint rates (rad/s), `C⁻¹·controller`.
     pub dh: DVector<f64>,
@@ -62,11 +71,18 @@ pub struct JointRates {
     pub held: Vec<usize>,
     /// The saturation scale in (0, 1]; 1 when no joint exceeded its maximum speed.
     pub saturation_scale: f64,
+    /// The scale in [0, 1] that stops the nearest joint on its position limit at the end
+    /// of the step ([`JointRateSolver::solve_step`]); 1 when no joint reaches one.
+    pub limit_scale: f64,
+    /// Controller joints that arrive on a position limit at the end of the step (0-based,
+    /// ascending; with [`JointRateSolver::solve_step`] only).
+    pub reaching_limit: Vec<usize>,
     /// `J_c·ċ`: the flange twist (base frame) the returned rates produce.
     pub achieved_twist_base: Vector6<f64>,
-    /// `ẋ − J_c·ċ` before saturation: what the (damped, held) least-squares solve could
-    /// not produce — for the 5-joint arm, the component of the commanded twist outside
-    /// the Jacobian's range.
+    /// `ẋ − J_c·ċ_free`, with `ċ_free` the damped least-squares rates with every joint
+    /// free (before holding, saturation and the limit stop): the part of the commanded
+    /// twist no joint rates can produce — for the 5-joint arm, its component outside the
+    /// Jacobian's range (plus the tiny share the damping leaves).
     pub least_squares_residual: Vector6<f64>,
 }
 
@@ -136,8 +152,34 @@ impl JointRateSolver {
     }
 
     /// Joint rates of `arm` at DH configuration `q` for the flange twist `twist_base`
-    /// (`[v; ω]` of the flange origin, base frame). See the module documentation.
+    /// (`[v; ω]` of the flange origin, base frame): steps 1–3 of the module
+    /// documentation, without a step length (no stop at a limit).
     pub fn solve(&self, arm: &SerialArm, q: &[f64], twist_base: &Vector6<f64>) -> Result<JointRates, RobotError> {
+        self.solve_inner(arm, q, twist_base, None)
+    }
+
+    /// [`solve`](Self::solve) for a step of `dt` seconds: also scales the rates so that
+    /// no joint passes a position limit within `dt` (step 4).
+    pub fn solve_step(
+        &self,
+        arm: &SerialArm,
+        q: &[f64],
+        twist_base: &Vector6<f64>,
+        dt: f64,
+    ) -> Result<JointRates, RobotError> {
+        if !dt.is_finite() || dt < 0.0 {
+            return Err(RobotError::InvalidTimeStep(dt));
+        }
+        self.solve_inner(arm, q, twist_base, Some(dt))
+    }
+
+    fn solve_inner(
+        &self,
+        arm: &SerialArm,
+        q: &[f64],
+        twist_base: &Vector6<f64>,
+        dt: Option<f64>,
+    ) -> Result<JointRates, RobotError> {
         self.validate()?;
         arm.check_configuration(q)?;
         if twist_base.iter().any(|x| !x.is_finite()) {
@@ -152,6 +194,7 @@ impl JointRateSolver {
         let tol = self.limit_tolerance;
         let mut free = vec![true; n];
         let mut rates = DVector::zeros(n);
+        let mut least_squares_residual = None;
         loop {
             let cols: Vec<usize> = (0..n).filter(|&j| free[j]).collect();
             let sub = Matrix6xX::from_fn(cols.len(), |r, k| jc[(r, cols[k])]);
@@ -159,6 +202,11 @@ impl JointRateSolver {
             rates.fill(0.0);
             for (k, &j) in cols.iter().enumerate() {
                 rates[j] = x[k];
+            }
+            // the first pass has every joint free: its residual is the arm's own
+            if least_squares_residual.is_none() {
+                let r = twist_base - &jc * &rates;
+                least_squares_residual = Some(Vector6::from_column_slice(r.as_slice()));
             }
             let mut changed = false;
             for &j in &cols {
@@ -174,7 +222,6 @@ impl JointRateSolver {
             }
         }
         let held: Vec<usize> = (0..n).filter(|&j| !free[j]).collect();
-        let least_squares_residual = twist_base - &jc * &rates;
         let mut scale: f64 = 1.0;
         for (r, vmax) in rates.iter().zip(limits.max_speed()) {
             if r.abs() > *vmax {
@@ -184,15 +231,43 @@ impl JointRateSolver {
         if scale < 1.0 {
             rates *= scale;
         }
+        // 4. no joint passes a limit within dt: the nearest one arrives on it
+        let mut limit_scale: f64 = 1.0;
+        let mut reaching_limit = Vec::new();
+        if let Some(dt) = dt.filter(|dt| *dt > 0.0) {
+            let room = |j: usize, r: f64| {
+                if r > 0.0 {
+                    (limits.upper()[j] - c[j]).max(0.0)
+                } else {
+                    (c[j] - limits.lower()[j]).max(0.0)
+                }
+            };
+            for (j, &r) in rates.iter().enumerate() {
+                if r != 0.0 && r.abs() * dt > room(j, r) {
+                    limit_scale = limit_scale.min(room(j, r) / (r.abs() * dt));
+                }
+            }
+            if limit_scale < 1.0 {
+                rates *= limit_scale;
+                for (j, &r) in rates.iter().enumerate() {
+                    if r != 0.0 && r.abs() * dt >= room(j, r) * (1.0 - 1e-12) {
+                        reaching_limit.push(j);
+                    }
+                }
+            }
+        }
         let dh = limits.dh_from_controller() * &rates;
         let achieved = &jc * &rates;
+        let least_squares_residual = least_squares_residual.unwrap_or(*twist_base);
         Ok(JointRates {
             controller: rates,
             dh,
             held,
             saturation_scale: scale,
+            limit_scale,
+            reaching_limit,
             achieved_twist_base: Vector6::from_column_slice(achieved.as_slice()),
-            least_squares_residual: Vector6::from_column_slice(least_squares_residual.as_slice()),
+            least_squares_residual,
         })
     }
 }
@@ -366,22 +441,31 @@ mod tests {
         // integrated, the arm never crosses the limit; start just below it
         let start = crs_config([0.0, 109.0, -20.0, 0.0, 0.0]);
         let mut robot = RobotModel::Arm(ArmRobot::new(arm.clone(), &start).unwrap());
-        let mut saw_clamp = false;
+        let mut saw_reach = 0;
         let mut saw_held = false;
         for _ in 0..50 {
+            let before = robot.controller_positions()[1];
             let rep = robot.apply_twist(&tw, 0.04, &solver).unwrap();
-            saw_clamp |= rep.clamped.contains(&1);
+            // the rate is bounded so that the joint stops on its limit: nothing is clamped
+            assert!(rep.clamped.is_empty(), "clamped {:?}", rep.clamped);
+            if rep.reached_limit.contains(&1) {
+                saw_reach += 1;
+                assert!(rep.limit_scale < 1.0);
+                // the executed rate is the one that lands on the limit
+                let expected = (deg(110.0) - before) / 0.04;
+                assert!((rep.controller_rates[1] - expected).abs() < 1e-9);
+            }
             saw_held |= rep.held.contains(&1);
             let c = robot.controller_positions();
             assert!(arm.limits().controller_violations(c, 0.0).is_empty(), "{c:?}");
             assert!(arm.limits().within_limits(robot.joint_positions(), 1e-12));
             assert!(c[1] <= deg(110.0));
-            if rep.held.contains(&1) || rep.clamped.contains(&1) {
-                // a held or clamped joint sits exactly on its limit
+            if rep.held.contains(&1) || rep.reached_limit.contains(&1) {
+                // a held or arriving joint sits exactly on its limit
                 assert_eq!(c[1], deg(110.0));
             }
         }
-        assert!(saw_clamp && saw_held);
+        assert!(saw_reach == 1 && saw_held, "reached {saw_reach} times");
     }
 
     #[test]

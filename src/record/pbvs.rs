@@ -31,14 +31,29 @@ pub const FIGURES: [(u32, usize, &str, &str); 6] = [
 ];
 
 /// Error views: entity name and title.
-const ERROR_VIEWS: [(&str, &str); 8] = [
+const ERROR_VIEWS: [(&str, &str); 11] = [
     ("control_error/translation_mm", "Control error ‖t‖ (mm)"),
     ("control_error/rotation_deg", "Control error θ (deg)"),
     ("true_error/translation_mm", "True flange error ‖t‖ (mm)"),
     ("true_error/rotation_deg", "True flange error θ (deg)"),
     ("estimation_error/translation_mm", "Estimation error ‖t‖ (mm)"),
     ("estimation_error/rotation_deg", "Estimation error θ (deg)"),
-    ("dls_residual/linear_mm_s", "Twist not executed by the arm ‖v‖ (mm/s)"),
+    (
+        "unexecuted/least_squares_linear_mm_s",
+        "Twist the arm cannot execute (least-squares residual) ‖v‖ (mm/s)",
+    ),
+    (
+        "unexecuted/least_squares_angular_deg_s",
+        "Twist the arm cannot execute (least-squares residual) ‖ω‖ (deg/s)",
+    ),
+    (
+        "unexecuted/limited_linear_mm_s",
+        "Twist removed by joint limits and saturation ‖v‖ (mm/s)",
+    ),
+    (
+        "unexecuted/limited_angular_deg_s",
+        "Twist removed by joint limits and saturation ‖ω‖ (deg/s)",
+    ),
     ("visible_features", "Features in view"),
 ];
 
@@ -330,13 +345,17 @@ impl<'a> PbvsRecorder<'a> {
             for (j, r) in m.controller_rates.iter().enumerate() {
                 log_scalar(rec, &format!("plots/joint_rates/J{}/{name}", j + 1), r.to_degrees())?;
             }
-            if let Some(c) = &s.control {
-                let residual = (c.flange_twist_base - m.achieved_twist_base).fixed_rows::<3>(0).norm();
-                log_scalar(
-                    rec,
-                    &format!("plots/dls_residual/linear_mm_s/{name}"),
-                    residual * 1000.0,
-                )?;
+            // what the arm did not execute, in two parts: what no joint rates can produce
+            // (5 joints, 6-component twist) and what limits and saturation removed
+            let r = &m.least_squares_residual;
+            let l = &m.limited_twist_base;
+            for (entity, value) in [
+                ("least_squares_linear_mm_s", r.fixed_rows::<3>(0).norm() * 1000.0),
+                ("least_squares_angular_deg_s", r.fixed_rows::<3>(3).norm().to_degrees()),
+                ("limited_linear_mm_s", l.fixed_rows::<3>(0).norm() * 1000.0),
+                ("limited_angular_deg_s", l.fixed_rows::<3>(3).norm().to_degrees()),
+            ] {
+                log_scalar(rec, &format!("plots/unexecuted/{entity}/{name}"), value)?;
             }
         }
         if first_time_here {

@@ -178,6 +178,18 @@ impl ArmRobot {
     ///
     /// The rates are applied as given (no speed check: that is the solver's job).
     pub fn integrate_controller_rates(&mut self, c_dot: &[f64], dt: f64) -> Result<Vec<usize>, RobotError> {
+        self.integrate_onto_limits(c_dot, dt, &[])
+    }
+
+    /// [`integrate_controller_rates`](Self::integrate_controller_rates), with the joints
+    /// `arriving` (whose rates were bounded to stop on a limit at the end of the step)
+    /// put exactly on that limit. Returns the joints that still had to be clamped.
+    pub fn integrate_onto_limits(
+        &mut self,
+        c_dot: &[f64],
+        dt: f64,
+        arriving: &[usize],
+    ) -> Result<Vec<usize>, RobotError> {
         if c_dot.len() != self.c.len() {
             return Err(RobotError::DimensionMismatch {
                 what: "controller joint rates",
@@ -191,35 +203,63 @@ impl ArmRobot {
         if c_dot.iter().any(|x| !x.is_finite()) {
             return Err(RobotError::NonFinite { what: "joint rates" });
         }
-        let next: Vec<f64> = self.c.iter().zip(c_dot).map(|(c, v)| c + v * dt).collect();
-        let (c, clamped) = self.arm.limits().clamp_controller(&next);
-        self.q = self.arm.limits().dh_angles(&c);
+        let limits = self.arm.limits();
+        let mut next: Vec<f64> = self.c.iter().zip(c_dot).map(|(c, v)| c + v * dt).collect();
+        let n = next.len();
+        for &j in arriving.iter().filter(|&&j| j < n) {
+            if c_dot[j] > 0.0 {
+                next[j] = limits.upper()[j];
+            } else if c_dot[j] < 0.0 {
+                next[j] = limits.lower()[j];
+            }
+        }
+        let (c, clamped) = limits.clamp_controller(&next);
+        self.q = limits.dh_angles(&c);
         self.c = c;
         Ok(clamped)
     }
 }
 
 /// What [`RobotModel::apply_twist`] did during one step.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// The commanded twist splits exactly into three parts:
+/// `commanded_twist_base = achieved_twist_base + least_squares_residual + limited_twist_base`.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct MotionReport {
-    /// DH joint rates applied (rad/s); empty for the free flyer.
+    /// DH joint rates executed (rad/s), after clamping; empty for the free flyer.
     pub joint_rates: Vec<f64>,
-    /// Controller joint rates applied (rad/s), the ones the speed limits apply to;
+    /// Controller joint rates executed (rad/s), the ones the speed limits apply to:
+    /// the change of the controller angles over the step divided by its length;
     /// empty for the free flyer.
     pub controller_rates: Vec<f64>,
     /// Controller joints held at a position limit by the joint-rate solve because the
     /// twist commanded them outward (0-based, ascending).
     pub held: Vec<usize>,
-    /// Controller joints that reached a position limit during the integration and were
-    /// stopped on it (0-based, ascending).
+    /// Controller joints whose rates were bounded so that they stop exactly on a
+    /// position limit at the end of the step (0-based, ascending).
+    pub reached_limit: Vec<usize>,
+    /// Controller joints that would still have passed a position limit and were clamped
+    /// onto it (0-based, ascending). The limit stop makes this empty; it is reported,
+    /// never silently applied.
     pub clamped: Vec<usize>,
     /// The factor in (0, 1] by which the whole rate vector was scaled to respect the
     /// maximum speeds (1: no saturation).
     pub saturation_scale: f64,
-    /// The flange twist in the base frame, `[v; ω]`, that the applied rates produce at
-    /// the start of the step (the commanded one for the free flyer). The commanded twist
-    /// minus this is what the 5-joint least-squares solve, holding and saturation left out.
+    /// The factor in [0, 1] by which it was scaled to stop the nearest joint on its
+    /// position limit (1: no joint reached one).
+    pub limit_scale: f64,
+    /// The flange twist `[v; ω]` (base frame) the robot was asked for.
+    pub commanded_twist_base: Vector6<f64>,
+    /// The flange twist in the base frame, `[v; ω]`, that the executed rates produce at
+    /// the start of the step, `J_c·ċ` (the commanded one for the free flyer).
     pub achieved_twist_base: Vector6<f64>,
+    /// The part of the command no joint rates can produce, `ẋ − J_c·ċ_free` (the damped
+    /// least-squares residual with every joint free; zero for the free flyer). For the
+    /// 5-joint arm, the twist's component outside the Jacobian's range.
+    pub least_squares_residual: Vector6<f64>,
+    /// What holding joints at limits, stopping them on limits, saturation and clamping
+    /// removed from what the arm could have done: `J_c·ċ_free − achieved_twist_base`.
+    pub limited_twist_base: Vector6<f64>,
 }
 
 /// Either kind of robot the simulation loop can drive.
@@ -285,24 +325,43 @@ impl RobotModel {
             RobotModel::FreeFlyer(f) => {
                 f.integrate(twist_base, dt)?;
                 Ok(MotionReport {
-                    joint_rates: Vec::new(),
-                    controller_rates: Vec::new(),
-                    held: Vec::new(),
-                    clamped: Vec::new(),
                     saturation_scale: 1.0,
+                    limit_scale: 1.0,
+                    commanded_twist_base: *twist_base,
                     achieved_twist_base: *twist_base,
+                    ..MotionReport::default()
                 })
             }
             RobotModel::Arm(a) => {
-                let rates = solver.solve(a.arm(), a.q(), twist_base)?;
-                let clamped = a.integrate_controller_rates(rates.controller.as_slice(), dt)?;
+                let rates = solver.solve_step(a.arm(), a.q(), twist_base, dt)?;
+                let before = a.c.clone();
+                let clamped = a.integrate_onto_limits(rates.controller.as_slice(), dt, &rates.reaching_limit)?;
+                // the rates actually executed: as solved, but for the joints put onto a
+                // limit (by the limit stop or, never expected, a clamp): their change / dt
+                let mut executed = to_vec(&rates.controller);
+                if dt > 0.0 {
+                    for &j in rates.reaching_limit.iter().chain(&clamped) {
+                        executed[j] = (a.c[j] - before[j]) / dt;
+                    }
+                }
+                let limits = a.arm().limits();
+                let dh = limits.dh_angles(&executed);
+                let jc = a.arm().controller_jacobian(&limits.dh_angles(&before));
+                let achieved = &jc * DVector::from_column_slice(&executed);
+                let achieved = Vector6::from_column_slice(achieved.as_slice());
+                let possible = twist_base - rates.least_squares_residual;
                 Ok(MotionReport {
-                    joint_rates: to_vec(&rates.dh),
-                    controller_rates: to_vec(&rates.controller),
+                    joint_rates: dh,
+                    controller_rates: executed,
                     held: rates.held,
+                    reached_limit: rates.reaching_limit,
                     clamped,
                     saturation_scale: rates.saturation_scale,
-                    achieved_twist_base: rates.achieved_twist_base,
+                    limit_scale: rates.limit_scale,
+                    commanded_twist_base: *twist_base,
+                    achieved_twist_base: achieved,
+                    least_squares_residual: rates.least_squares_residual,
+                    limited_twist_base: possible - achieved,
                 })
             }
         }
@@ -335,6 +394,80 @@ mod tests {
             Err(RobotError::OutsideLimits { joint, .. }) => assert_eq!(joint, 2),
             other => panic!("expected OutsideLimits, got {other:?}"),
         }
+    }
+
+    /// The damped least-squares rates by another route than the solver's Cholesky: the
+    /// SVD form `Σ σ/(σ² + μ²)·v·uᵀẋ` of the controller Jacobian.
+    fn svd_dls(jc: &nalgebra::Matrix6xX<f64>, twist: &Vector6<f64>, damping: f64) -> DVector<f64> {
+        let jd = nalgebra::DMatrix::from_fn(6, jc.ncols(), |r, c| jc[(r, c)]);
+        let svd = jd.svd(true, true);
+        let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let tw = DVector::from_column_slice(twist.as_slice());
+        let mut x = DVector::zeros(jc.ncols());
+        for (k, &sv) in svd.singular_values.iter().enumerate() {
+            x += v_t.row(k).transpose() * (sv / (sv * sv + damping) * u.column(k).dot(&tw));
+        }
+        x
+    }
+
+    /// The reported residual is `ẋ − J·q̇` for the least-squares rates computed
+    /// independently; with nothing limited it is the executed rates' own; the three parts
+    /// add up to the command.
+    #[test]
+    fn residual_is_the_least_squares_one_and_the_parts_add_up() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+        let solver = JointRateSolver::default();
+        let arm = catalyst5t::arm();
+        let (mut free_steps, mut limited_steps) = (0, 0);
+        for _ in 0..200 {
+            let c: Vec<f64> = (0..5)
+                .map(|j| rng.random_range(arm.limits().lower()[j]..=arm.limits().upper()[j]))
+                .collect();
+            let q = arm.limits().dh_angles(&c);
+            let mut robot = RobotModel::Arm(ArmRobot::new(arm.clone(), &q).unwrap());
+            let scale = if rng.random_bool(0.5) { 0.05 } else { 5.0 };
+            let tw = Vector6::from_fn(|_, _| rng.random_range(-scale..scale));
+            let m = robot.apply_twist(&tw, 0.04, &solver).unwrap();
+            // independently: J (DH) · q̇ (DH) from the least-squares rates by SVD
+            let jc = arm.controller_jacobian(&q);
+            let free = svd_dls(&jc, &tw, solver.damping);
+            let r = tw - Vector6::from_column_slice((&jc * &free).as_slice());
+            assert!(
+                (m.least_squares_residual - r).norm() <= 1e-9 * (1.0 + r.norm()),
+                "{} vs {}",
+                m.least_squares_residual,
+                r
+            );
+            assert!(r.norm() > 1e-6, "5 joints cannot produce every twist");
+            let sum = m.achieved_twist_base + m.least_squares_residual + m.limited_twist_base;
+            assert!((sum - tw).norm() <= 1e-12 * (1.0 + tw.norm()));
+            // the achieved twist is the executed DH rates through the DH Jacobian
+            let j = arm.jacobian(&q);
+            let a = &j * DVector::from_column_slice(&m.joint_rates);
+            assert!(
+                (Vector6::from_column_slice(a.as_slice()) - m.achieved_twist_base).norm() <= 1e-12 * (1.0 + tw.norm())
+            );
+            if m.held.is_empty() && m.saturation_scale == 1.0 && m.limit_scale == 1.0 {
+                free_steps += 1;
+                // ‖J·q̇ − ẋ‖ with the executed rates is the residual
+                let back = Vector6::from_column_slice(a.as_slice()) - tw;
+                assert!((back.norm() - m.least_squares_residual.norm()).abs() <= 1e-9 * (1.0 + tw.norm()));
+                assert!(m.limited_twist_base.norm() <= 1e-9 * (1.0 + tw.norm()));
+            } else {
+                limited_steps += 1;
+                assert!(m.limited_twist_base.norm() > 0.0);
+            }
+            assert!(m.clamped.is_empty());
+            assert!(arm
+                .limits()
+                .controller_violations(robot.controller_positions(), 0.0)
+                .is_empty());
+        }
+        assert!(
+            free_steps > 20 && limited_steps > 20,
+            "{free_steps} free, {limited_steps} limited"
+        );
     }
 
     #[test]

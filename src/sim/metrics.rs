@@ -217,6 +217,18 @@ pub struct PbvsRunMetrics {
     pub steps_with_joint_held: usize,
     /// Steps where joint rates were scaled down to the speed limits.
     pub steps_saturated: usize,
+    /// Steps where joint rates were scaled down so that a joint stops on a position limit.
+    pub steps_stopped_at_limit: usize,
+    /// The largest linear part of the twist the arm cannot execute (the least-squares
+    /// residual, mm/s), over the run.
+    pub max_residual_linear_mm_s: f64,
+    /// The largest angular part of that residual (deg/s).
+    pub max_residual_angular_deg_s: f64,
+    /// At the first step, the residual relative to the commanded twist, `‖r_v‖/‖v‖`
+    /// (linear parts). Later ratios are dominated by noise once the command is small.
+    pub start_residual_linear_fraction: f64,
+    /// At the first step, `‖r_ω‖/‖ω‖` (angular parts).
+    pub start_residual_angular_fraction: f64,
     /// Largest excursion beyond a joint limit over the run (degrees; 0 = never).
     pub max_limit_violation_deg: f64,
     /// Median wall time of estimation and control per step (µs); machine-dependent.
@@ -297,6 +309,11 @@ impl PbvsAccumulator {
             min_visible_features: usize::MAX,
             steps_with_joint_held: 0,
             steps_saturated: 0,
+            steps_stopped_at_limit: 0,
+            max_residual_linear_mm_s: 0.0,
+            max_residual_angular_deg_s: 0.0,
+            start_residual_linear_fraction: 0.0,
+            start_residual_angular_fraction: 0.0,
             max_limit_violation_deg: 0.0,
             median_step_time_us: 0.0,
         });
@@ -330,6 +347,19 @@ impl PbvsAccumulator {
             }
             if motion.saturation_scale < 1.0 {
                 m.steps_saturated += 1;
+            }
+            if motion.limit_scale < 1.0 {
+                m.steps_stopped_at_limit += 1;
+            }
+            let r = &motion.least_squares_residual;
+            let c = &motion.commanded_twist_base;
+            let (rv, rw) = (r.fixed_rows::<3>(0).norm(), r.fixed_rows::<3>(3).norm());
+            let (cv, cw) = (c.fixed_rows::<3>(0).norm(), c.fixed_rows::<3>(3).norm());
+            m.max_residual_linear_mm_s = m.max_residual_linear_mm_s.max(rv * 1000.0);
+            m.max_residual_angular_deg_s = m.max_residual_angular_deg_s.max(rw.to_degrees());
+            if s.step == 0 {
+                m.start_residual_linear_fraction = if cv > 0.0 { rv / cv } else { 0.0 };
+                m.start_residual_angular_fraction = if cw > 0.0 { rw / cw } else { 0.0 };
             }
         }
         for (j, c) in s.controller_q.iter().enumerate() {
