@@ -165,6 +165,11 @@ pub struct ConfigurationSpec {
     /// DH joint angles (degrees).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q_deg: Option<Vec<f64>>,
+    /// The controller's joint angles (degrees), in which the limits are given: for the
+    /// Catalyst-5T the CRS angles (CRS3 = θ2 + θ3, CRS4 = θ2 + θ3 + θ4); for a `dh` arm
+    /// the DH angles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_crs_deg: Option<Vec<f64>>,
     /// The flange pose in the base frame (free flyer).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flange: Option<PoseSpec>,
@@ -172,6 +177,10 @@ pub struct ConfigurationSpec {
     /// within limits, with the whole target in view (arms only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub random_spread_deg: Option<f64>,
+    /// Desired configuration only: the number of desired images averaged (pixel by
+    /// pixel) before the desired pose is estimated (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<usize>,
 }
 
 /// The closed-loop PBVS experiment.
@@ -225,6 +234,8 @@ pub struct TolerancesSpec {
     pub translation_m: f64,
     /// Rotation (degrees).
     pub rotation_deg: f64,
+    /// Converged means within both tolerances on this many consecutive frames (default 3).
+    pub consecutive_frames: usize,
 }
 
 impl Default for TolerancesSpec {
@@ -232,6 +243,7 @@ impl Default for TolerancesSpec {
         TolerancesSpec {
             translation_m: 1e-3,
             rotation_deg: 0.1,
+            consecutive_frames: crate::control::DEFAULT_CONSECUTIVE_FRAMES,
         }
     }
 }

@@ -208,16 +208,50 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
             );
         }
     }
+    // converged: the last `consecutive_frames` control errors within tolerance, and no
+    // earlier window of that many in a row
+    let n = setup.tolerances.consecutive_frames;
+    let within: Vec<bool> = run
+        .steps
+        .iter()
+        .map(|s| s.control.as_ref().is_some_and(|c| setup.tolerances.converged(c)))
+        .collect();
+    let first_window = within.windows(n).position(|w| w.iter().all(|x| *x));
+    if run.end.stop == StopReason::Converged {
+        assert_eq!(
+            first_window,
+            Some(run.steps.len() - n),
+            "{name}: stopped at the first {n} in a row"
+        );
+    } else {
+        assert_eq!(first_window, None, "{name}: {n} in a row, yet it went on");
+    }
+    // the desired-pose bias in the metrics is the desired estimate's error
+    let (bt, br) = pose_distance(
+        &run.start.desired_camera_from_target,
+        &run.start.true_desired_camera_from_target,
+    );
+    assert!((run.metrics.desired_pose_bias_mm - bt * 1e3).abs() < 1e-9);
+    assert!((run.metrics.desired_pose_bias_deg - br.to_degrees()).abs() < 1e-9);
+    if run.start.source == pbvs::PoseSource::Truth {
+        assert!(bt == 0.0 && br < 1e-15, "{name}: the truth knows the desired pose");
+    }
     assert_eq!(run.metrics.steps, run.steps.len());
     assert!(
         run.metrics.max_limit_violation_deg <= 1e-9,
         "{name}: metrics report a violation"
     );
-    // every step but the last moved the robot; the last did not
+    // every step but the last moved the robot; the last did not, unless the run reached
+    // the step limit (it moved, then the limit stopped it)
     for s in &run.steps[..run.steps.len() - 1] {
         assert!(s.motion.is_some(), "{name} step {}: no motion before the end", s.step);
     }
-    assert!(run.last().motion.is_none(), "{name}: the last step moved");
+    assert_eq!(
+        run.last().motion.is_some(),
+        run.end.stop == StopReason::MaxSteps,
+        "{name}: the last step moved (or not) for {:?}",
+        run.end.stop
+    );
 }
 
 /// The damped least-squares rates `Σ σ/(σ² + μ²)·v·uᵀẋ` by SVD (the solver uses a
@@ -374,11 +408,16 @@ fn true_pose_error_shrinks_by_exactly_one_minus_lambda_t_per_step() {
             assert!(m.held.is_empty() && m.clamped.is_empty());
             assert!((m.achieved_twist_base - st.control.as_ref().unwrap().flange_twist_base).norm() == 0.0);
         }
-        // it stops at the first step where both norms are within tolerance
+        // it stops on the third consecutive step where both norms are within tolerance
+        // (noise-free, the first in tolerance and the two after it)
         let steps_t = (1e-3 / first.translation_error_m).ln() / factor.ln();
         let steps_r = (0.1f64.to_radians() / first.rotation_error_rad).ln() / factor.ln();
-        let expected = steps_t.max(steps_r).ceil() as usize + 1;
-        assert_eq!(truth.steps.len(), expected, "{mount:?}");
+        let first_in = steps_t.max(steps_r).ceil() as usize;
+        assert_eq!(setup.tolerances.consecutive_frames, 3);
+        assert_eq!(truth.steps.len(), first_in + 3, "{mount:?}");
+        let in_tolerance = |c: &vservo::control::ControlOutput| setup.tolerances.converged(c);
+        assert!(!in_tolerance(&controls[first_in - 1]));
+        assert!(controls[first_in..].iter().all(in_tolerance));
         // and the flange truly is where the desired image was taken
         let (t, r) = truth.last().true_error;
         assert!(t <= 1e-3 && r <= 0.1f64.to_radians());
@@ -994,6 +1033,111 @@ fn bad_pbvs_sections_name_the_field() {
     assert_eq!(e.field, "pbvs.max_steps", "{e}");
     let e = with(&|v| v["pbvs"]["start"]["q_dgs"] = json!([0]));
     assert_eq!(e.field, "pbvs.start.q_dgs", "{e}");
+    // q_crs_deg: the controller's angles, checked in them
+    let e = with(&|v| v["pbvs"]["start"] = json!({ "q_crs_deg": [15, 70, 5, 0, 25] }));
+    assert_eq!(e.field, "pbvs.start.q_crs_deg[2]", "{e}");
+    assert!(e.message.contains("J3"), "{e}");
+    let e = with(&|v| v["pbvs"]["start"] = json!({ "q_crs_deg": [15, 70, -18], }));
+    assert_eq!(e.field, "pbvs.start.q_crs_deg", "{e}");
+    let e =
+        with(&|v| v["pbvs"]["start"] = json!({ "q_crs_deg": [15, 70, -18, -8, 25], "q_deg": [15, 70, -88, 10, 25] }));
+    assert_eq!(e.field, "pbvs.start", "{e}");
+    // stopping and the desired images
+    let e = with(&|v| v["pbvs"]["tolerances"]["consecutive_frames"] = json!(0));
+    assert_eq!(e.field, "pbvs.tolerances.consecutive_frames", "{e}");
+    let e = with(&|v| v["pbvs"]["desired"]["frames"] = json!(0));
+    assert_eq!(e.field, "pbvs.desired.frames", "{e}");
+    let e = with(&|v| v["pbvs"]["start"]["frames"] = json!(4));
+    assert_eq!(e.field, "pbvs.start.frames", "{e}");
     // the unedited file is fine
     parse(&base);
+}
+
+// ---------------------------------------------------------------- 8. joint angles, stopping, desired images
+
+#[test]
+fn controller_angles_give_the_same_configuration_as_dh_angles() {
+    // the paper's start in DH angles (15, 70, −88, 10, 25) is, in CRS angles,
+    // CRS3 = θ2 + θ3 = −18, CRS4 = θ2 + θ3 + θ4 = −8
+    let dh = scenario_value("paper_pbvs_epnp.json");
+    let mut crs = dh.clone();
+    crs["pbvs"]["start"] = json!({ "q_crs_deg": [15, 70, -18, -8, 25] });
+    crs["pbvs"]["desired"] = json!({ "q_crs_deg": [0, 80, -20, 0, 0] });
+    let (a, b) = (parse(&dh), parse(&crs));
+    let sa = pbvs::setup(&a, a.pbvs.as_ref().unwrap(), "a").unwrap();
+    let sb = pbvs::setup(&b, b.pbvs.as_ref().unwrap(), "b").unwrap();
+    for (x, y) in [(&sa.start, &sb.start), (&sa.desired, &sb.desired)] {
+        let d = x
+            .joint_positions()
+            .iter()
+            .zip(y.joint_positions())
+            .map(|(p, q)| (p - q).abs());
+        assert!(d.fold(0.0, f64::max) < 1e-12);
+        assert!(pose_distance(&x.base_from_flange(), &y.base_from_flange()).0 < 1e-12);
+    }
+    let c: Vec<f64> = sb.start.controller_positions().iter().map(|x| x.to_degrees()).collect();
+    for (got, want) in c.iter().zip([15.0, 70.0, -18.0, -8.0, 25.0]) {
+        assert!((got - want).abs() < 1e-9, "{c:?}");
+    }
+}
+
+#[test]
+fn one_noisy_frame_within_tolerance_does_not_stop_the_run() {
+    // the paper's EPnP scenario (0.5 px): with one frame enough the run stops at step 51,
+    // its true error then 0.61 mm / 0.16°; three frames in a row take longer
+    let mut one = scenario_value("paper_pbvs_epnp.json");
+    one["pbvs"]["tolerances"]["consecutive_frames"] = json!(1);
+    let (_, first) = simulate(&parse(&one));
+    let (_, three) = simulate(&Scenario::load(&scenario_path("paper_pbvs_epnp.json")).unwrap());
+    let (a, b) = (&first[0], &three[0]);
+    assert_eq!(a.end.stop, StopReason::Converged);
+    assert_eq!(b.end.stop, StopReason::Converged);
+    assert!(b.steps.len() > a.steps.len(), "{} vs {}", b.steps.len(), a.steps.len());
+    // the same run up to the first stop: the same noise, the same motion
+    for (x, y) in a.steps.iter().zip(&b.steps) {
+        assert_eq!(x.q, y.q);
+    }
+    eprintln!(
+        "paper EPnP, 0.5 px: converged after {} steps with 1 frame within tolerance, {} with 3 in a row",
+        a.steps.len(),
+        b.steps.len()
+    );
+}
+
+#[test]
+fn averaging_desired_images_shrinks_the_desired_pose_bias() {
+    // 1 px noise, EPnP; the bias of K averaged images against one image, over 12 seeds
+    let bias = |frames: usize| {
+        let mut total = (0.0, 0.0);
+        for seed in 0..12u64 {
+            let mut v = scenario_value("paper_pbvs_epnp.json");
+            v["seed"] = json!(seed);
+            v["noise"] = json!({ "sigma": 1.0 });
+            v["pbvs"]["desired"]["frames"] = json!(frames);
+            v["pbvs"]["max_steps"] = json!(1);
+            let (_, runs) = simulate(&parse(&v));
+            total.0 += runs[0].metrics.desired_pose_bias_mm;
+            total.1 += runs[0].metrics.desired_pose_bias_deg;
+        }
+        (total.0 / 12.0, total.1 / 12.0)
+    };
+    let (one, sixteen) = (bias(1), bias(16));
+    eprintln!(
+        "desired-pose bias at 1 px, mean of 12 seeds: 1 image {:.3} mm / {:.4}°, 16 images {:.3} mm / {:.4}°",
+        one.0, one.1, sixteen.0, sixteen.1
+    );
+    // averaging 16 images divides the pixel noise by 4: the bias by about as much
+    assert!(
+        sixteen.0 < 0.4 * one.0 && sixteen.1 < 0.4 * one.1,
+        "{one:?} {sixteen:?}"
+    );
+    // K = 1 is the single desired image of before: the same desired pose
+    let mut v = scenario_value("paper_pbvs_epnp.json");
+    v["pbvs"]["desired"]["frames"] = json!(1);
+    let (_, a) = simulate(&parse(&v));
+    let (_, b) = simulate(&Scenario::load(&scenario_path("paper_pbvs_epnp.json")).unwrap());
+    assert_eq!(
+        a[0].start.desired_camera_from_target,
+        b[0].start.desired_camera_from_target
+    );
 }

@@ -171,7 +171,15 @@ impl FromStr for ControlLaw {
     }
 }
 
-/// When to stop: both error norms of a [`ControlOutput`] below these.
+/// The default number of consecutive in-tolerance frames that count as converged.
+pub const DEFAULT_CONSECUTIVE_FRAMES: usize = 3;
+
+/// The most consecutive frames a tolerance may ask for.
+pub const MAX_CONSECUTIVE_FRAMES: usize = 1000;
+
+/// When to stop: both error norms of a [`ControlOutput`] below these, on
+/// `consecutive_frames` frames in a row (one noisy frame that dips under the tolerance is
+/// not convergence).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Tolerances {
@@ -179,6 +187,8 @@ pub struct Tolerances {
     pub translation_m: f64,
     /// Rotation tolerance (rad), default 0.1°.
     pub rotation_rad: f64,
+    /// Frames in a row within both tolerances, default [`DEFAULT_CONSECUTIVE_FRAMES`].
+    pub consecutive_frames: usize,
 }
 
 impl Default for Tolerances {
@@ -186,19 +196,32 @@ impl Default for Tolerances {
         Self {
             translation_m: 1e-3,
             rotation_rad: 0.1f64.to_radians(),
+            consecutive_frames: DEFAULT_CONSECUTIVE_FRAMES,
         }
     }
 }
 
 impl Tolerances {
-    /// True when `translation_error_m ≤ translation_m` and
-    /// `rotation_error_rad ≤ rotation_rad`.
+    /// True when this frame is within tolerance: `translation_error_m ≤ translation_m`
+    /// and `rotation_error_rad ≤ rotation_rad`. Convergence is this on
+    /// `consecutive_frames` frames in a row ([`Tolerances::converged_after`]).
     pub fn converged(&self, out: &ControlOutput) -> bool {
         out.translation_error_m <= self.translation_m && out.rotation_error_rad <= self.rotation_rad
     }
 
-    /// Ok when both tolerances are positive and finite.
+    /// True when `in_a_row` consecutive frames have been within tolerance.
+    pub fn converged_after(&self, in_a_row: usize) -> bool {
+        in_a_row >= self.consecutive_frames.max(1)
+    }
+
+    /// Ok when both tolerances are positive and finite and `consecutive_frames` is 1 to
+    /// [`MAX_CONSECUTIVE_FRAMES`].
     pub fn validate(&self) -> Result<(), ControlError> {
+        if self.consecutive_frames == 0 || self.consecutive_frames > MAX_CONSECUTIVE_FRAMES {
+            return Err(ControlError::InvalidTolerance {
+                what: "consecutive_frames must be 1 to 1000",
+            });
+        }
         if !(self.translation_m.is_finite() && self.translation_m > 0.0) {
             return Err(ControlError::InvalidTolerance {
                 what: "translation_m must be positive and finite",

@@ -18,6 +18,9 @@ use rand_chacha::ChaCha8Rng;
 /// The most links of a scenario's `dh` arm.
 pub const MAX_LINKS: usize = 32;
 
+/// The most desired images a scenario may average.
+pub const MAX_DESIRED_FRAMES: usize = 1000;
+
 /// The random-start stream's seed offset: the start has a stream of its own, so drawing
 /// it does not change the pixel noise.
 const START_STREAM: u64 = 0x5eed_57a7_0000_0001;
@@ -43,6 +46,8 @@ pub struct ResolvedPbvs {
     pub tolerances: Tolerances,
     /// The step limit.
     pub max_steps: usize,
+    /// Desired images averaged before the desired pose is estimated.
+    pub desired_frames: usize,
 }
 
 fn field_err(file: &str, field: &str, message: impl Into<String>) -> ScenarioError {
@@ -106,15 +111,37 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
     let tolerances = Tolerances {
         translation_m: spec.tolerances.translation_m,
         rotation_rad: spec.tolerances.rotation_deg.to_radians(),
+        consecutive_frames: spec.tolerances.consecutive_frames,
     };
-    tolerances
-        .validate()
-        .map_err(|e| field_err(file, "pbvs.tolerances", e.to_string()))?;
+    tolerances.validate().map_err(|e| {
+        let n = tolerances.consecutive_frames;
+        let field = if n == 0 || n > crate::control::MAX_CONSECUTIVE_FRAMES {
+            "pbvs.tolerances.consecutive_frames"
+        } else {
+            "pbvs.tolerances"
+        };
+        field_err(file, field, e.to_string())
+    })?;
     if spec.max_steps == 0 || spec.max_steps > MAX_STEPS {
         return Err(field_err(
             file,
             "pbvs.max_steps",
             format!("expected 1 to {MAX_STEPS}, got {}", spec.max_steps),
+        ));
+    }
+    let desired_frames = spec.desired.frames.unwrap_or(1);
+    if desired_frames == 0 || desired_frames > MAX_DESIRED_FRAMES {
+        return Err(field_err(
+            file,
+            "pbvs.desired.frames",
+            format!("expected 1 to {MAX_DESIRED_FRAMES} desired images, got {desired_frames}"),
+        ));
+    }
+    if spec.start.frames.is_some() {
+        return Err(field_err(
+            file,
+            "pbvs.start.frames",
+            "`frames` (desired images averaged) is for the desired configuration only",
         ));
     }
     let desired = configuration(&arm, &spec.desired, "pbvs.desired", file)?.ok_or_else(|| {
@@ -164,6 +191,7 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
         solver: spec.solver,
         tolerances,
         max_steps: spec.max_steps,
+        desired_frames,
     })
 }
 
@@ -331,6 +359,7 @@ fn configuration(
 ) -> Result<Option<RobotModel>, ScenarioError> {
     let given = [
         spec.q_deg.is_some(),
+        spec.q_crs_deg.is_some(),
         spec.flange.is_some(),
         spec.random_spread_deg.is_some(),
     ];
@@ -338,31 +367,40 @@ fn configuration(
         return Err(field_err(
             file,
             field,
-            "expected exactly one of `q_deg`, `flange`, `random_spread_deg`",
+            "expected exactly one of `q_deg`, `q_crs_deg`, `flange`, `random_spread_deg`",
         ));
     }
-    match (arm, spec) {
-        (Some(arm), ConfigurationSpec { q_deg: Some(q), .. }) => {
-            if q.len() != arm.dof() {
+    let angles = match (&spec.q_deg, &spec.q_crs_deg) {
+        (Some(q), _) => Some((q, "q_deg", false)),
+        (_, Some(c)) => Some((c, "q_crs_deg", true)),
+        _ => None,
+    };
+    match (arm, angles, spec) {
+        (Some(arm), Some((given, name, controller)), _) => {
+            if given.len() != arm.dof() {
                 return Err(field_err(
                     file,
-                    &format!("{field}.q_deg"),
-                    format!("expected {} joint angles, got {}", arm.dof(), q.len()),
+                    &format!("{field}.{name}"),
+                    format!("expected {} joint angles, got {}", arm.dof(), given.len()),
                 ));
             }
-            if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+            if let Some(i) = given.iter().position(|x| !x.is_finite()) {
                 return Err(field_err(
                     file,
-                    &format!("{field}.q_deg[{i}]"),
+                    &format!("{field}.{name}[{i}]"),
                     "expected a finite number",
                 ));
             }
-            let q = degrees(q);
+            let q = if controller {
+                arm.limits().dh_angles(&degrees(given))
+            } else {
+                degrees(given)
+            };
             if let Some(&j) = arm.limits().violations(&q, crate::robot::LIMIT_TOLERANCE).first() {
                 let c = arm.limits().controller_angles(&q);
                 return Err(field_err(
                     file,
-                    &format!("{field}.q_deg[{j}]"),
+                    &format!("{field}.{name}[{j}]"),
                     format!(
                         "joint J{} is at {:.2}° in controller angles, outside its limits {:.1}°…{:.1}°",
                         j + 1,
@@ -373,15 +411,16 @@ fn configuration(
                 ));
             }
             let robot = ArmRobot::new(arm.clone(), &q)
-                .map_err(|e| field_err(file, &format!("{field}.q_deg"), e.to_string()))?;
+                .map_err(|e| field_err(file, &format!("{field}.{name}"), e.to_string()))?;
             Ok(Some(RobotModel::Arm(robot)))
         }
-        (None, ConfigurationSpec { flange: Some(p), .. }) => {
+        (None, None, ConfigurationSpec { flange: Some(p), .. }) => {
             p.check(&format!("{field}.flange"), file)?;
             Ok(Some(RobotModel::FreeFlyer(FreeFlyer::new(p.pose()))))
         }
         (
             _,
+            None,
             ConfigurationSpec {
                 random_spread_deg: Some(s),
                 ..
@@ -403,8 +442,12 @@ fn configuration(
             }
             Ok(None)
         }
-        (Some(_), _) => Err(field_err(file, field, "an arm's configuration is given as `q_deg`")),
-        (None, _) => Err(field_err(
+        (Some(_), _, _) => Err(field_err(
+            file,
+            field,
+            "an arm's configuration is given as `q_deg` or `q_crs_deg`",
+        )),
+        (None, _, _) => Err(field_err(
             file,
             field,
             "the free flyer's configuration is given as `flange`",

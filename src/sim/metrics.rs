@@ -199,10 +199,18 @@ pub struct PbvsRunMetrics {
     pub steps: usize,
     /// Simulated time to the last step (s).
     pub duration_s: f64,
-    /// True distance of the flange from its desired pose at the end (mm).
+    /// The true error at the stop: the distance of the flange from its true desired pose
+    /// at the last step (mm).
     pub final_flange_error_mm: f64,
-    /// True angle of the flange from its desired pose at the end (degrees).
+    /// The true error at the stop: the angle of the flange from its true desired pose
+    /// (degrees).
     pub final_flange_error_deg: f64,
+    /// The desired-pose bias: how far the desired pose the controller uses (estimated from
+    /// the desired image or images) is from the true one — the distance between the
+    /// target's positions in the camera frame (mm); 0 with the truth in the loop.
+    pub desired_pose_bias_mm: f64,
+    /// The desired-pose bias in orientation (degrees).
+    pub desired_pose_bias_deg: f64,
     /// The control error at the end (mm, degrees).
     pub final_control_error_mm: f64,
     /// The control error at the end (degrees).
@@ -245,22 +253,33 @@ pub struct PbvsMetrics {
 }
 
 impl PbvsMetrics {
-    /// A plain-text table, one row per run.
+    /// A plain-text table, one row per run: how it stopped, the true error at the stop
+    /// (flange), the desired-pose bias, the estimation error, the fewest features seen.
     pub fn table(&self) -> String {
         let mut out = format!("{} — closed-loop PBVS\n", self.scenario);
         out.push_str(&format!(
-            "{:<10} {:<30} {:>6} {:>8} {:>14} {:>14} {:>16} {:>8} {:>9}\n",
-            "run", "stop", "steps", "time s", "flange mm", "flange deg", "est. RMS mm/deg", "min feat", "step µs"
+            "{:<10} {:<30} {:>6} {:>8} {:>14} {:>14} {:>16} {:>16} {:>8} {:>9}\n",
+            "run",
+            "stop",
+            "steps",
+            "time s",
+            "flange mm",
+            "flange deg",
+            "desired bias",
+            "est. RMS mm/deg",
+            "min feat",
+            "step µs"
         ));
         for r in &self.runs {
             out.push_str(&format!(
-                "{:<10} {:<30} {:>6} {:>8.2} {:>14.4} {:>14.4} {:>16} {:>8} {:>9.2}\n",
+                "{:<10} {:<30} {:>6} {:>8.2} {:>14.4} {:>14.4} {:>16} {:>16} {:>8} {:>9.2}\n",
                 r.run,
                 r.stop,
                 r.steps,
                 r.duration_s,
                 r.final_flange_error_mm,
                 r.final_flange_error_deg,
+                format!("{:.2}/{:.3}", r.desired_pose_bias_mm, r.desired_pose_bias_deg),
                 format!("{:.2}/{:.3}", r.rms_estimation_error_mm, r.rms_estimation_error_deg),
                 r.min_visible_features,
                 r.median_step_time_us
@@ -294,6 +313,8 @@ impl PbvsAccumulator {
 
     /// A run begins.
     pub fn run_start(&mut self, run: &crate::sim::pbvs::PbvsRunStart) {
+        let (bias_m, bias_rad) =
+            crate::geometry::pose_distance(&run.desired_camera_from_target, &run.true_desired_camera_from_target);
         self.current = Some(PbvsRunMetrics {
             run: run.source.name().to_string(),
             stop: String::new(),
@@ -302,6 +323,8 @@ impl PbvsAccumulator {
             duration_s: 0.0,
             final_flange_error_mm: 0.0,
             final_flange_error_deg: 0.0,
+            desired_pose_bias_mm: bias_m * 1000.0,
+            desired_pose_bias_deg: bias_rad.to_degrees(),
             final_control_error_mm: 0.0,
             final_control_error_deg: 0.0,
             rms_estimation_error_mm: 0.0,

@@ -76,6 +76,8 @@ struct Servo<'a> {
     /// Scratch: target points in the camera frame, visible object points.
     points_camera: Vec<Point3<f64>>,
     object: Vec<Point3<f64>>,
+    /// Consecutive frames within tolerance so far.
+    in_tolerance: usize,
 }
 
 impl<'a> Servo<'a> {
@@ -98,6 +100,7 @@ impl<'a> Servo<'a> {
             state: PbvsStep::default(),
             points_camera: Vec::with_capacity(target.len()),
             object: Vec::with_capacity(target.len()),
+            in_tolerance: 0,
         }
     }
 
@@ -129,11 +132,17 @@ impl<'a> Servo<'a> {
             },
             &self.setup.gain,
         );
-        let converged = self.setup.tolerances.converged(&control);
+        // converged: within tolerance on enough frames in a row
+        let tolerances = &self.setup.tolerances;
+        self.in_tolerance = if tolerances.converged(&control) {
+            self.in_tolerance + 1
+        } else {
+            0
+        };
         let twist = control.flange_twist_base;
         self.state.control = Some(control);
         self.state.elapsed_ns = clock.elapsed().as_nanos() as u64;
-        if converged {
+        if tolerances.converged_after(self.in_tolerance) {
             return Some(StopReason::Converged);
         }
         // 4. joint rates and 5. move for one period

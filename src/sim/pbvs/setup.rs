@@ -53,6 +53,8 @@ pub struct PbvsSetup {
     pub tolerances: Tolerances,
     /// The step limit.
     pub max_steps: usize,
+    /// Desired images averaged (pixel by pixel) before the desired pose is estimated.
+    pub desired_frames: usize,
     /// The runs, in order.
     pub runs: Vec<PoseSource>,
 }
@@ -75,6 +77,7 @@ pub fn setup(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<PbvsSet
         solver: r.solver,
         tolerances: r.tolerances,
         max_steps: r.max_steps,
+        desired_frames: r.desired_frames,
         runs,
     })
 }
@@ -145,6 +148,45 @@ pub(super) fn estimate_into(
     estimator.estimate(&scenario.camera.intrinsics(), object, &obs.pixels)
 }
 
+/// The desired image: `frames` noisy images taken at the desired pose, averaged feature
+/// by feature (over the frames that see it). One frame is the image itself.
+fn desired_image(
+    scenario: &Scenario,
+    frames: usize,
+    camera_from_target: &Pose,
+    target: &[Point3<f64>],
+    rng: &mut impl Rng,
+) -> Observation {
+    let mut scratch = Vec::with_capacity(target.len());
+    let mut frame = Observation::default();
+    capture_into(scenario, camera_from_target, target, &mut scratch, &mut frame, rng);
+    if frames <= 1 {
+        return frame;
+    }
+    let mut sum = vec![(nalgebra::Vector2::zeros(), 0usize, false); target.len()];
+    for k in 0..frames {
+        if k > 0 {
+            capture_into(scenario, camera_from_target, target, &mut scratch, &mut frame, rng);
+        }
+        for (&id, p) in frame.ids.iter().zip(&frame.pixels) {
+            sum[id].0 += p.coords;
+            sum[id].1 += 1;
+        }
+        for &id in &frame.outliers {
+            sum[id].2 = true;
+        }
+    }
+    let mut out = Observation::default();
+    for (id, (s, n, outlier)) in sum.iter().enumerate().filter(|(_, (_, n, _))| *n > 0) {
+        out.ids.push(id);
+        out.pixels.push(nalgebra::Point2::from(s / *n as f64));
+        if *outlier {
+            out.outliers.push(id);
+        }
+    }
+    out
+}
+
 /// A run's start: the desired image (the first frame drawn from `rng`), the desired
 /// pose estimated from it, and the estimator for the loop (`None` for the truth).
 pub(super) fn start_run(
@@ -157,15 +199,7 @@ pub(super) fn start_run(
 ) -> Result<(PbvsRunStart, Option<Box<dyn PoseEstimator>>), String> {
     let true_desired = setup.desired_camera_from_target();
     let mut scratch = Vec::with_capacity(target.len());
-    let mut desired_observation = Observation::default();
-    capture_into(
-        scenario,
-        &true_desired,
-        target,
-        &mut scratch,
-        &mut desired_observation,
-        rng,
-    );
+    let desired_observation = desired_image(scenario, setup.desired_frames, &true_desired, target, rng);
     let (estimator, desired_camera_from_target) = match source {
         PoseSource::Truth => (None, true_desired),
         PoseSource::Estimator(m) => {
