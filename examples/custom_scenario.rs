@@ -10,16 +10,13 @@ use vservo::app::{run_scenario, RunMetrics};
 use vservo::camera::{Camera, ImageNoise};
 use vservo::estimate::{EstimatorParams, Method};
 use vservo::record::Sink;
-use vservo::scenario::{
-    ConfigurationSpec, PbvsSpec, PoseSpec, RobotKind, RobotSpec, Scenario, TargetSpec, TolerancesSpec,
-};
+use vservo::scenario::{ConfigurationSpec, PbvsSpec, PoseSpec, RobotKind, RobotSpec, Scenario, TargetSpec};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args().nth(1).unwrap_or_else(|| "custom.rrd".into());
     let flange = |xyz: [f64; 3], rpy_deg: [f64; 3]| ConfigurationSpec {
-        q_deg: None,
         flange: Some(PoseSpec { xyz, rpy_deg }),
-        random_spread_deg: None,
+        ..ConfigurationSpec::default()
     };
     let scenario = Scenario {
         name: "custom_free_flyer".into(),
@@ -36,27 +33,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         estimator_params: EstimatorParams::default(),
         pose_estimation: None,
         pbvs: Some(PbvsSpec {
-            robot: RobotSpec {
-                model: RobotKind::FreeFlyer,
-                links: Vec::new(),
-                lower_deg: None,
-                upper_deg: None,
-                max_speed_deg_s: None,
-            },
-            mount: None,
-            // the cube 0.5 m in front of the base, the camera looks along +x (roll −90°, yaw −90°)
-            target_pose: PoseSpec {
-                xyz: [0.5, 0.0, 0.0],
-                rpy_deg: [0.0, 0.0, 0.0],
-            },
-            desired: flange([0.2, 0.03, 0.02], [-85.0, 5.0, -95.0]),
-            start: flange([0.05, 0.1, -0.05], [-70.0, -10.0, -80.0]),
-            law: "paper".into(),
             gain: vservo::control::Gain::Constant(1.5),
-            solver: Default::default(),
-            tolerances: TolerancesSpec::default(),
             max_steps: 300,
             include_truth: true,
+            ..PbvsSpec::new(
+                RobotSpec {
+                    model: RobotKind::FreeFlyer,
+                    links: Vec::new(),
+                    lower_deg: None,
+                    upper_deg: None,
+                    max_speed_deg_s: None,
+                },
+                // the cube 0.5 m in front of the base, the camera looks along +x (roll −90°, yaw −90°)
+                PoseSpec {
+                    xyz: [0.5, 0.0, 0.0],
+                    rpy_deg: [0.0, 0.0, 0.0],
+                },
+                flange([0.2, 0.03, 0.02], [-85.0, 5.0, -95.0]),
+                flange([0.05, 0.1, -0.05], [-70.0, -10.0, -80.0]),
+            )
         }),
     };
     scenario.validate("custom_scenario.rs")?;

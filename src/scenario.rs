@@ -159,7 +159,7 @@ pub struct DhLinkSpec {
 }
 
 /// A robot configuration: joint angles (arms) or a flange pose (free flyer).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConfigurationSpec {
     /// DH joint angles (degrees).
@@ -216,6 +216,26 @@ pub struct PbvsSpec {
     /// Also run with the true pose in the loop (the reference run `truth`).
     #[serde(default)]
     pub include_truth: bool,
+}
+
+impl PbvsSpec {
+    /// A section with these four and every other field at its default (the paper's
+    /// law, λ = 2, 1 mm / 0.1° on 3 frames, 500 steps, no truth run).
+    pub fn new(robot: RobotSpec, target_pose: PoseSpec, desired: ConfigurationSpec, start: ConfigurationSpec) -> Self {
+        PbvsSpec {
+            robot,
+            mount: None,
+            target_pose,
+            desired,
+            start,
+            law: default_law(),
+            gain: Default::default(),
+            solver: Default::default(),
+            tolerances: TolerancesSpec::default(),
+            max_steps: default_max_steps(),
+            include_truth: false,
+        }
+    }
 }
 
 fn default_law() -> String {
