@@ -150,9 +150,54 @@ pub fn pose_is_finite(pose: &Pose) -> bool {
     pose.translation.vector.iter().all(|x| x.is_finite()) && pose.rotation.coords.iter().all(|x| x.is_finite())
 }
 
+/// The rigid motion of a body that moves for unit time with the constant twist `[v; ω]`
+/// expressed in its own (moving) frame: the SE(3) exponential, `start_from_end`.
+/// Rotation `exp([ω]×)`, translation `V·v` with
+/// `V = I + (1 − cos θ)/θ²·[ω]× + (θ − sin θ)/θ³·[ω]×²`, θ = ‖ω‖ (series near 0).
+/// Scale `v` and `ω` by a duration to move for that long.
+pub fn pose_from_twist(v: &Vector3<f64>, w: &Vector3<f64>) -> Pose {
+    let theta = w.norm();
+    let k = skew(w);
+    let (a, b) = if theta < 1e-6 {
+        let t2 = theta * theta;
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        let t2 = theta * theta;
+        ((1.0 - theta.cos()) / t2, (theta - theta.sin()) / (t2 * theta))
+    };
+    let v_matrix = Matrix3::identity() + k * a + k * k * b;
+    Isometry3::from_parts(Translation3::from(v_matrix * v), UnitQuaternion::from_scaled_axis(*w))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `pose_from_twist` composes: n steps of twist/n are one step of the twist, and a
+    /// tiny step moves as the twist says (velocity v and angular velocity ω, own frame).
+    #[test]
+    fn pose_from_twist_is_the_exponential() {
+        let v = Vector3::new(0.3, -0.2, 0.5);
+        let w = Vector3::new(0.4, 1.1, -0.7);
+        let whole = pose_from_twist(&v, &w);
+        let n = 1000;
+        let step = pose_from_twist(&(v / n as f64), &(w / n as f64));
+        let mut composed = Pose::identity();
+        for _ in 0..n {
+            composed *= step;
+        }
+        let d = whole.inverse() * composed;
+        assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-12);
+        let h = 1e-7;
+        let tiny = pose_from_twist(&(v * h), &(w * h));
+        assert!((tiny.translation.vector / h - v).norm() < 1e-6);
+        assert!((tiny.rotation.scaled_axis() / h - w).norm() < 1e-6);
+        // the series near θ = 0 joins the closed form
+        let small = Vector3::new(1e-7, -2e-7, 3e-7);
+        let a = pose_from_twist(&v, &small);
+        let b = pose_from_twist(&v, &(small * 1.0000001));
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-12);
+    }
     use std::f64::consts::FRAC_PI_2;
 
     /// Eq. (1) as printed in the paper, element by element, against Rz·Ry·Rx.

@@ -24,8 +24,10 @@ use super::{
     check_input, finish, renamed, Epnp, EpnpParams, EstimateError, PoseEstimate, PoseEstimator, Posit, PositParams,
 };
 use crate::camera::Intrinsics;
-use crate::geometry::{pose_from_vector, rotation_from_rpy, vector_from_pose, Pose, PoseVector};
-use nalgebra::{DMatrix, DVector, Matrix6, Point2, Point3, Rotation3, SMatrix, SVector, Vector3, Vector6};
+use crate::geometry::{
+    pose_from_twist, pose_from_vector, rotation_from_rpy, vector_from_pose, wrap_angle, Pose, PoseVector,
+};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Point2, Point3, Rotation3, SMatrix, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// The 12-dimensional state vector of eq. (15).
@@ -83,6 +85,9 @@ pub struct Ekf {
     /// The frame period T (s).
     pub period: f64,
     state: Option<(EkfState, EkfCovariance)>,
+    /// The camera's motion since the last frame, for the next prediction (see
+    /// [`Ekf::predict_with_motion`]).
+    motion: Option<(Vector6<f64>, f64)>,
 }
 
 /// Index in the state of X, Y, Z, roll, pitch, yaw (the rates follow each).
@@ -95,6 +100,7 @@ impl Ekf {
             params,
             period,
             state: None,
+            motion: None,
         }
     }
 
@@ -299,7 +305,10 @@ impl PoseEstimator for Ekf {
             return self.start(intrinsics, object_points, image_points);
         }
         check_input("ekf", 0, intrinsics, object_points, image_points)?;
-        self.predict();
+        match self.motion.take() {
+            Some((twist, dt)) => self.predict_with_motion(&twist, dt),
+            None => self.predict(),
+        }
         if object_points.is_empty() {
             // prediction only: no measurement, so no reprojection error
             let pose = self
@@ -335,6 +344,13 @@ impl PoseEstimator for Ekf {
 
     fn reset(&mut self) {
         self.state = None;
+        self.motion = None;
+    }
+
+    fn camera_motion(&mut self, camera_twist: &Vector6<f64>, dt: f64) {
+        // only an initialised filter predicts; a motion before the first frame is moot
+        self.motion = (self.state.is_some() && camera_twist.iter().all(|x| x.is_finite()) && dt.is_finite())
+            .then_some((*camera_twist, dt));
     }
 }
 
@@ -351,6 +367,162 @@ impl Ekf {
             .map_err(|e| renamed(e, "ekf"))?;
         self.initialise(&first.camera_from_target);
         Ok(PoseEstimate { iterations: 0, ..first })
+    }
+}
+
+/// The prediction with a control input: the camera's own motion.
+///
+/// The paper's EKF (eq. 16) predicts with a constant-velocity model: the rates in the
+/// state must learn the camera's motion from the images, so in a servo loop, where the
+/// camera's motion changes every frame, the prediction lags. The loop knows the motion it
+/// commanded. Given the camera's twist `[v; ω]` (its own frame) over `dt`, the camera
+/// moves by `D = exp(dt·[v; ω])` (`camera_k_from_camera_k+1`, [`pose_from_twist`]) and a
+/// static target is seen at `D⁻¹·camera_from_target`: the prediction is
+/// `pose_{k+1} = g(pose_k) + T·rates`, `rates_{k+1} = rates_k`, the rates now standing for
+/// what the input does not explain (a moving target, a twist not executed). Its Jacobian
+/// `F` is `A` with the pose block replaced by `∂g/∂pose`: `R_Dᵀ` on the translation and
+/// `E(a')⁻¹·R_Dᵀ·E(a)` on the angles, `E(a)` mapping the rates of the eq. (1) angles to
+/// the angular velocity (columns `z`, `Rz(ø)·y`, `Rz(ø)·Ry(α)·x`). Covariance as eq. (19).
+impl Ekf {
+    /// Prediction with the camera's motion as the control input (see above). Does
+    /// nothing before initialisation.
+    pub fn predict_with_motion(&mut self, camera_twist: &Vector6<f64>, dt: f64) {
+        let mut f = self.transition();
+        let (q, period) = (self.params.q, self.period);
+        let Some((x, p)) = self.state.as_mut() else {
+            return;
+        };
+        let (next, g) = Ekf::moved_pose(x, camera_twist, dt);
+        for i in 0..6 {
+            for j in 0..6 {
+                f[(POSE_INDEX[i], POSE_INDEX[j])] = g[(i, j)];
+            }
+        }
+        for (i, &idx) in POSE_INDEX.iter().enumerate() {
+            x[idx] = next[i] + period * x[idx + 1];
+        }
+        *p = f * *p * f.transpose() + EkfCovariance::identity() * q;
+    }
+
+    /// `g(pose)`: the state's pose as the moved camera sees it (angles kept continuous
+    /// with the state's), and `∂g/∂pose` (6 × 6).
+    fn moved_pose(x: &EkfState, camera_twist: &Vector6<f64>, dt: f64) -> (PoseVector, Matrix6<f64>) {
+        let v = Vector3::new(camera_twist[0], camera_twist[1], camera_twist[2]) * dt;
+        let w = Vector3::new(camera_twist[3], camera_twist[4], camera_twist[5]) * dt;
+        let next_from_camera = pose_from_twist(&v, &w).inverse();
+        let w0 = PoseVector::from_fn(|i, _| x[POSE_INDEX[i]]);
+        let mut w1 = vector_from_pose(&(next_from_camera * pose_from_vector(&w0)));
+        for i in 3..6 {
+            w1[i] = w0[i] + wrap_angle(w1[i] - w0[i]);
+        }
+        let r_t = next_from_camera.rotation.to_rotation_matrix();
+        let mut g = Matrix6::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0).copy_from(r_t.matrix());
+        let angles = Ekf::angle_axes(w1[3], w1[4])
+            .try_inverse()
+            .map(|inv| inv * r_t.matrix() * Ekf::angle_axes(w0[3], w0[4]))
+            .unwrap_or_else(Matrix3::identity);
+        g.fixed_view_mut::<3, 3>(3, 3).copy_from(&angles);
+        (w1, g)
+    }
+
+    /// `E(ø, α)`: angular velocity from the rates of (roll, pitch, yaw), eq. (1).
+    fn angle_axes(roll: f64, pitch: f64) -> Matrix3<f64> {
+        let rz = rotation_from_rpy(roll, 0.0, 0.0);
+        let rzy = rotation_from_rpy(roll, pitch, 0.0);
+        Matrix3::from_columns(&[Vector3::z(), rz * Vector3::y(), rzy * Vector3::x()])
+    }
+}
+
+#[cfg(test)]
+mod control_input_tests {
+    use super::*;
+    use crate::camera::Camera;
+    use crate::target::Target;
+
+    fn twist() -> Vector6<f64> {
+        Vector6::new(0.05, -0.03, 0.08, 0.4, -0.3, 0.9)
+    }
+
+    /// A static target and a camera moving with a constant twist: the prediction with the
+    /// motion is exact (zero rates), the constant-velocity one is not.
+    #[test]
+    fn prediction_with_the_camera_motion_is_exact() {
+        let start = pose_from_vector(&PoseVector::new(0.03, -0.02, 0.5, 0.3, -0.2, 0.1));
+        let dt = 0.04;
+        let d = pose_from_twist(&(twist().fixed_rows::<3>(0) * dt), &(twist().fixed_rows::<3>(3) * dt));
+        let truth = d.inverse() * start;
+        let mut with = Ekf::new(EkfParams::default(), dt);
+        with.initialise(&start);
+        with.predict_with_motion(&twist(), dt);
+        let got = Ekf::pose_of(&with.state().unwrap().0);
+        let (t, r) = crate::geometry::pose_distance(&got, &truth);
+        assert!(t < 1e-12 && r < 1e-12, "{t} {r}");
+        let mut cv = Ekf::new(EkfParams::default(), dt);
+        cv.initialise(&start);
+        cv.predict();
+        let (t, r) = crate::geometry::pose_distance(&Ekf::pose_of(&cv.state().unwrap().0), &truth);
+        assert!(t > 1e-3 && r > 1e-2, "the constant-velocity prediction lags: {t} {r}");
+    }
+
+    /// ∂g/∂pose against central finite differences of g.
+    #[test]
+    fn motion_jacobian_matches_finite_differences() {
+        let mut x = EkfState::zeros();
+        for (i, v) in [0.03, -0.02, 0.5, 0.3, -0.2, 0.1].iter().enumerate() {
+            x[POSE_INDEX[i]] = *v;
+        }
+        let (_, g) = Ekf::moved_pose(&x, &twist(), 0.04);
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        for j in 0..6 {
+            let (mut xp, mut xm) = (x, x);
+            xp[POSE_INDEX[j]] += h;
+            xm[POSE_INDEX[j]] -= h;
+            let col = (Ekf::moved_pose(&xp, &twist(), 0.04).0 - Ekf::moved_pose(&xm, &twist(), 0.04).0) / (2.0 * h);
+            worst = worst.max((col - g.column(j)).amax());
+        }
+        // measured 2.3e-10 (central differences, h = 1e-6); 1e-8 leaves a margin of 40
+        assert!(worst < 1e-8, "{worst:e}");
+    }
+
+    /// Through the trait: the motion is used once, by the next frame's prediction, and a
+    /// filter told the motion tracks a turning camera better than one that is not.
+    #[test]
+    fn the_trait_hands_the_motion_to_the_next_prediction() {
+        let k = Camera::default().intrinsics();
+        let cube = Target::cube(0.1).points3();
+        let dt = 0.04;
+        let mut pose = pose_from_vector(&PoseVector::new(0.03, -0.02, 0.5, 0.3, -0.2, 0.1));
+        let (mut with, mut without) = (Ekf::new(EkfParams::default(), dt), Ekf::new(EkfParams::default(), dt));
+        let (mut e_with, mut e_without) = (0.0f64, 0.0f64);
+        for frame in 0..50 {
+            // the camera turns one way then the other: a changing motion
+            let tw = twist() * if (frame / 10) % 2 == 0 { 1.0 } else { -1.0 };
+            let pixels: Vec<Point2<f64>> = cube.iter().map(|p| k.project(&(pose * p))).collect();
+            let a = with.estimate(&k, &cube, &pixels).unwrap();
+            let b = without.estimate(&k, &cube, &pixels).unwrap();
+            if frame > 5 {
+                e_with = e_with.max(crate::geometry::pose_distance(&a.camera_from_target, &pose).1);
+                e_without = e_without.max(crate::geometry::pose_distance(&b.camera_from_target, &pose).1);
+            }
+            with.camera_motion(&tw, dt);
+            pose = pose_from_twist(&(tw.fixed_rows::<3>(0) * dt), &(tw.fixed_rows::<3>(3) * dt)).inverse() * pose;
+        }
+        // noise-free images and the exact motion: the filter told it is exact (measured
+        // 1e-15 rad); the constant-velocity one lags by 0.037 rad
+        assert!(
+            e_with < 1e-9 && e_without > 0.01,
+            "with the motion {e_with} rad, without {e_without} rad"
+        );
+        // used once, by the next frame
+        assert!(with.motion.is_some());
+        let pixels: Vec<Point2<f64>> = cube.iter().map(|p| k.project(&(pose * p))).collect();
+        with.estimate(&k, &cube, &pixels).unwrap();
+        assert!(with.motion.is_none());
+        with.reset();
+        with.camera_motion(&twist(), dt);
+        assert!(with.motion.is_none(), "no motion is kept before initialisation");
     }
 }
 

@@ -105,6 +105,12 @@ pub trait PoseEstimator: Send {
 
     /// Forget any state kept between frames.
     fn reset(&mut self) {}
+
+    /// The camera's own motion since the previous frame, when the caller knows it (a
+    /// servo loop knows what it commanded): the twist `[v; ω]` of the camera in its own
+    /// frame (m/s, rad/s), held for `dt` seconds. An estimator that predicts (the EKF)
+    /// uses it as the control input of its next prediction; the others ignore it.
+    fn camera_motion(&mut self, _camera_twist: &nalgebra::Vector6<f64>, _dt: f64) {}
 }
 
 /// The estimators vservo offers, by name.
