@@ -3,7 +3,7 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
-use vservo::control::{ControlLaw, Gain, JointRateSolver, PbvsInputs};
+use vservo::control::{ControlLaw, Gain, JointRateSolver, ServoInputs};
 use vservo::geometry::Pose;
 use vservo::robot::catalyst5t;
 
@@ -16,11 +16,12 @@ fn bench(c: &mut Criterion) {
     let base_from_target = arm.base_from_flange(&q_d) * mount * Pose::translation(0.01, -0.02, 0.3);
     let cam = base_from_flange * mount;
     let cam_d = arm.base_from_flange(&q_d) * mount;
-    let inputs = PbvsInputs {
+    let inputs = ServoInputs {
         camera_from_target: cam.inverse() * base_from_target,
         desired_camera_from_target: cam_d.inverse() * base_from_target,
         flange_from_camera: mount,
         base_from_flange,
+        features: &[],
     };
     let gain = Gain::Constant(2.0);
     let solver = JointRateSolver::default();

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 use vservo::app::run_scenario;
 use vservo::camera::{Observation, PixelNoise};
-use vservo::control::{ControlLaw, PbvsInputs};
+use vservo::control::{ControlLaw, ServoInputs};
 use vservo::estimate::{Epnp, EpnpParams, PoseEstimator};
 use vservo::geometry::Pose;
 use vservo::record::Sink;
@@ -43,11 +43,12 @@ fn step(
         .estimate(&scenario.camera.intrinsics(), &object, &obs.pixels)
         .expect("the cube is in view");
     let control = ControlLaw::Paper.compute(
-        &PbvsInputs {
+        &ServoInputs {
             camera_from_target: estimate.camera_from_target,
             desired_camera_from_target: *desired_camera_from_target,
             flange_from_camera: setup.flange_from_camera,
             base_from_flange,
+            features: &[],
         },
         &setup.gain,
     );
@@ -81,11 +82,12 @@ fn bench(c: &mut Criterion) {
     let k = scenario.camera.intrinsics();
     let obs = Observation::capture(&scenario.camera, &points, &noise, &mut rng);
     let estimate = epnp.estimate(&k, &target, &obs.pixels).unwrap();
-    let inputs = PbvsInputs {
+    let inputs = ServoInputs {
         camera_from_target: estimate.camera_from_target,
         desired_camera_from_target: setup.desired_camera_from_target(),
         flange_from_camera: setup.flange_from_camera,
         base_from_flange,
+        features: &[],
     };
     let control = ControlLaw::Paper.compute(&inputs, &setup.gain);
     c.bench_function("pbvs/step_part/capture_8_points_1px", |b| {

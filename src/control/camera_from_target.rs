@@ -7,13 +7,13 @@
 //! straight line in the camera frame (it stays in view best).
 
 use super::camera_twist::camera_law_output;
-use super::{ControlOutput, Gain, PbvsInputs};
+use super::{ControlOutput, Gain, ServoInputs};
 use crate::geometry::skew;
 use nalgebra::Vector6;
 
 /// Law (b), "cMo": `e = (ct_o − c*t_o, θu)`,
 /// `v_c = −λ·((c*t_o − ct_o) + [ct_o]×·θu)`, `ω_c = −λ·θu`.
-pub fn compute(inputs: &PbvsInputs, gain: &Gain) -> ControlOutput {
+pub fn compute(inputs: &ServoInputs, gain: &Gain) -> ControlOutput {
     let cd_from_c = inputs.desired_camera_from_target * inputs.camera_from_target.inverse();
     let tu = cd_from_c.rotation.scaled_axis();
     let ct_o = inputs.camera_from_target.translation.vector;

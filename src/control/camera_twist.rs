@@ -4,7 +4,7 @@
 //! robot executes a flange twist in the base frame. [`flange_twist_from_camera_twist`]
 //! turns one into the other.
 
-use super::{ControlOutput, PbvsInputs};
+use super::{ControlOutput, ServoInputs};
 use crate::geometry::Pose;
 use nalgebra::{Vector3, Vector6};
 
@@ -30,7 +30,7 @@ pub(crate) fn camera_law_output(
     error: Vector6<f64>,
     lambda: f64,
     camera_twist: Vector6<f64>,
-    inputs: &PbvsInputs,
+    inputs: &ServoInputs,
 ) -> ControlOutput {
     ControlOutput {
         error,

@@ -122,7 +122,11 @@ fn paper_law_drives_the_catalyst_to_the_desired_pose() {
 
 #[test]
 fn camera_frame_laws_also_drive_the_catalyst() {
-    for law in [ControlLaw::DesiredCameraFromCamera, ControlLaw::CameraFromTarget] {
+    for law in [
+        ControlLaw::DesiredCameraFromCamera,
+        ControlLaw::CameraFromTarget,
+        ControlLaw::TwoAndHalfD,
+    ] {
         let mut steps = Vec::new();
         for (i, q0) in starts(20, 2026).iter().enumerate() {
             let r = run(law, q0, 1000).unwrap_or_else(|| panic!("{law}: start {i} ({q0:?}) did not converge"));

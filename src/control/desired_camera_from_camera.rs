@@ -8,12 +8,12 @@
 //! centre goes in a straight line to its goal.
 
 use super::camera_twist::camera_law_output;
-use super::{ControlOutput, Gain, PbvsInputs};
+use super::{ControlOutput, Gain, ServoInputs};
 use crate::geometry::translation_theta_u;
 use nalgebra::{Vector3, Vector6};
 
 /// Law (a), "c*Mc": `e = (c*t_c, θu)`, `v_c = −λ·Rᵀ·c*t_c`, `ω_c = −λ·θu`.
-pub fn compute(inputs: &PbvsInputs, gain: &Gain) -> ControlOutput {
+pub fn compute(inputs: &ServoInputs, gain: &Gain) -> ControlOutput {
     let cd_from_c = inputs.desired_camera_from_target * inputs.camera_from_target.inverse();
     let e = translation_theta_u(&cd_from_c);
     let lambda = gain.value(e.norm());

@@ -1,6 +1,7 @@
-//! Visual-servo control laws (PBVS), the stopping test, and the joint-rate solve.
+//! Visual-servo control laws (PBVS, IBVS, 2½-D), the stopping test, and the joint-rate
+//! solve.
 //!
-//! Every law takes the same [`PbvsInputs`] (the current estimate of the target in the
+//! Every law takes the same [`ServoInputs`] (the current estimate of the target in the
 //! camera frame, the desired one, the camera mount and the flange pose from forward
 //! kinematics) and a [`Gain`], and returns a [`ControlOutput`] whose
 //! `flange_twist_base` is the twist `[v; ω]` of the flange origin in the base frame —
@@ -11,6 +12,9 @@
 //! - [`desired_camera_from_camera`] and [`camera_from_target`]: the two camera-frame
 //!   PBVS laws of Chaumette & Hutchinson (2006), c\*Mc and cMo; [`camera_twist`] maps
 //!   their camera twist to the flange.
+//! - [`ibvs`]: image-based servoing of point features ([`features`]: their interaction
+//!   matrix), Chaumette & Hutchinson (2006).
+//! - [`two_and_half_d`]: 2½-D servoing, Malis, Chaumette & Boudet (1999).
 //! - [`gain`]: constant or adaptive λ.
 //! - [`joint_rates`]: damped least squares in controller angles, joint-limit holding,
 //!   direction-keeping saturation.
@@ -22,9 +26,12 @@
 pub mod camera_from_target;
 pub mod camera_twist;
 pub mod desired_camera_from_camera;
+pub mod features;
 pub mod gain;
+pub mod ibvs;
 pub mod joint_rates;
 pub mod paper;
+pub mod two_and_half_d;
 
 #[cfg(test)]
 mod closed_loop_tests;
@@ -54,13 +61,13 @@ pub enum ControlError {
         what: &'static str,
     },
     /// An unknown control-law name.
-    #[error("unknown control law `{0}` (expected paper, c*Mc or cMo)")]
+    #[error("unknown control law `{0}` (expected paper, c*Mc, cMo, ibvs, ibvs-desired, ibvs-mean or 2.5d)")]
     UnknownLaw(String),
 }
 
 /// What every control law needs (frames named `a_from_b`, see [`crate::geometry`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PbvsInputs {
+pub struct ServoInputs<'a> {
     /// The current (estimated) pose of the target in the camera frame, the paper's T_o^C.
     pub camera_from_target: Pose,
     /// The desired pose of the target in the camera frame, T_o^Cd.
@@ -69,14 +76,19 @@ pub struct PbvsInputs {
     pub flange_from_camera: Pose,
     /// The current flange pose in the base frame, from forward kinematics.
     pub base_from_flange: Pose,
+    /// The visible point features, current against desired, with the depths the law
+    /// uses (IBVS only; the other laws ignore them, and may be given none).
+    pub features: &'a [features::PointFeature],
 }
 
 /// The output of one control step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControlOutput {
-    /// The law's error `[t (m), θu (rad)]`: for [`ControlLaw::Paper`] the ŵ of eq. (26)
-    /// (its control error, eq. 27, is `−error`); for the camera-frame laws Chaumette &
-    /// Hutchinson's `e`. It tends to zero.
+    /// The law's pose error `[t (m), θu (rad)]`, the one the stopping test reads: for
+    /// [`ControlLaw::Paper`] the ŵ of eq. (26) (its control error, eq. 27, is `−error`);
+    /// for the camera-frame laws Chaumette & Hutchinson's `e`; for IBVS and 2½-D, whose
+    /// own errors are in the image, the `[c*t_c, θu]` of `c*Mc` (as c\*Mc's). It tends to
+    /// zero.
     pub error: Vector6<f64>,
     /// `‖t‖` of the error (m): for the paper's law, the distance between the current and
     /// desired flange origins; for c*Mc between camera centres; for cMo between the
@@ -92,46 +104,60 @@ pub struct ControlOutput {
     pub flange_twist_base: Vector6<f64>,
 }
 
-/// The choice of PBVS law. Serde / CLI names: `"paper"`, `"c*Mc"` (alias
+/// The choice of servo law. Serde / CLI names: `"paper"`, `"c*Mc"` (alias
 /// `"desired-camera-from-camera"`), `"cMo"` (alias `"camera-from-target"`) — the names
-/// Chaumette & Hutchinson and ViSP use for the camera-frame laws.
+/// Chaumette & Hutchinson and ViSP use for the camera-frame PBVS laws —, `"ibvs"` (alias
+/// `"ibvs-current"`), `"ibvs-desired"`, `"ibvs-mean"` (IBVS with the interaction matrix
+/// at the current or desired features or their mean) and `"2.5d"`.
 ///
 /// ```
-/// use vservo::control::ControlLaw;
+/// use vservo::control::{features::Interaction, ControlLaw};
 /// let l: ControlLaw = serde_json::from_str("\"c*Mc\"").unwrap();
 /// assert_eq!(l, ControlLaw::DesiredCameraFromCamera);
 /// assert_eq!("camera-from-target".parse::<ControlLaw>().unwrap(), ControlLaw::CameraFromTarget);
+/// assert_eq!("ibvs-mean".parse::<ControlLaw>().unwrap(), ControlLaw::Ibvs(Interaction::Mean));
 /// assert_eq!(ControlLaw::default().name(), "paper");
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum ControlLaw {
     /// The paper's law, eq. (24)–(28) ([`paper`]).
     #[default]
-    #[serde(rename = "paper")]
     Paper,
     /// Camera-frame law with the translation of `c*Mc` ([`desired_camera_from_camera`]).
-    #[serde(rename = "c*Mc", alias = "desired-camera-from-camera")]
     DesiredCameraFromCamera,
     /// Camera-frame law with the translation of `cMo` ([`camera_from_target`]).
-    #[serde(rename = "cMo", alias = "camera-from-target")]
     CameraFromTarget,
+    /// Image-based servoing of the point features ([`ibvs`]).
+    Ibvs(features::Interaction),
+    /// 2½-D visual servoing ([`two_and_half_d`]).
+    TwoAndHalfD,
 }
 
 impl ControlLaw {
     /// Every law, in a fixed order.
-    pub const ALL: [ControlLaw; 3] = [
+    pub const ALL: [ControlLaw; 7] = [
         ControlLaw::Paper,
         ControlLaw::DesiredCameraFromCamera,
         ControlLaw::CameraFromTarget,
+        ControlLaw::Ibvs(features::Interaction::Current),
+        ControlLaw::Ibvs(features::Interaction::Desired),
+        ControlLaw::Ibvs(features::Interaction::Mean),
+        ControlLaw::TwoAndHalfD,
     ];
 
     /// Every name a scenario or the command line accepts (aliases included).
-    pub const NAMES: [&'static str; 5] = [
+    pub const NAMES: [&'static str; 10] = [
         "paper",
         "c*Mc",
         "cMo",
+        "ibvs",
+        "ibvs-desired",
+        "ibvs-mean",
+        "2.5d",
         "desired-camera-from-camera",
         "camera-from-target",
+        "ibvs-current",
     ];
 
     /// The serde / CLI name.
@@ -140,15 +166,26 @@ impl ControlLaw {
             ControlLaw::Paper => "paper",
             ControlLaw::DesiredCameraFromCamera => "c*Mc",
             ControlLaw::CameraFromTarget => "cMo",
+            ControlLaw::Ibvs(features::Interaction::Current) => "ibvs",
+            ControlLaw::Ibvs(features::Interaction::Desired) => "ibvs-desired",
+            ControlLaw::Ibvs(features::Interaction::Mean) => "ibvs-mean",
+            ControlLaw::TwoAndHalfD => "2.5d",
         }
     }
 
+    /// True for the laws that servo image features (they need [`ServoInputs::features`]).
+    pub fn uses_features(&self) -> bool {
+        matches!(self, ControlLaw::Ibvs(_))
+    }
+
     /// Run the law once.
-    pub fn compute(&self, inputs: &PbvsInputs, gain: &Gain) -> ControlOutput {
+    pub fn compute(&self, inputs: &ServoInputs, gain: &Gain) -> ControlOutput {
         match self {
             ControlLaw::Paper => paper::compute(inputs, gain),
             ControlLaw::DesiredCameraFromCamera => desired_camera_from_camera::compute(inputs, gain),
             ControlLaw::CameraFromTarget => camera_from_target::compute(inputs, gain),
+            ControlLaw::Ibvs(interaction) => ibvs::compute(inputs, *interaction, gain),
+            ControlLaw::TwoAndHalfD => two_and_half_d::compute(inputs, gain),
         }
     }
 }
@@ -162,12 +199,30 @@ impl fmt::Display for ControlLaw {
 impl FromStr for ControlLaw {
     type Err = ControlError;
     fn from_str(s: &str) -> Result<Self, ControlError> {
+        use features::Interaction;
         match s {
             "paper" => Ok(ControlLaw::Paper),
             "c*Mc" | "desired-camera-from-camera" => Ok(ControlLaw::DesiredCameraFromCamera),
             "cMo" | "camera-from-target" => Ok(ControlLaw::CameraFromTarget),
+            "ibvs" | "ibvs-current" => Ok(ControlLaw::Ibvs(Interaction::Current)),
+            "ibvs-desired" => Ok(ControlLaw::Ibvs(Interaction::Desired)),
+            "ibvs-mean" => Ok(ControlLaw::Ibvs(Interaction::Mean)),
+            "2.5d" => Ok(ControlLaw::TwoAndHalfD),
             other => Err(ControlError::UnknownLaw(other.to_string())),
         }
+    }
+}
+
+impl TryFrom<String> for ControlLaw {
+    type Error = ControlError;
+    fn try_from(s: String) -> Result<Self, ControlError> {
+        s.parse()
+    }
+}
+
+impl From<ControlLaw> for String {
+    fn from(l: ControlLaw) -> String {
+        l.name().to_string()
     }
 }
 
@@ -238,7 +293,7 @@ impl Tolerances {
 
 #[cfg(test)]
 pub(crate) mod test_support {
-    use super::PbvsInputs;
+    use super::ServoInputs;
     use crate::geometry::Pose;
     use nalgebra::Vector3;
     use rand::Rng;
@@ -333,14 +388,15 @@ pub(crate) mod test_support {
 
     impl Scene {
         /// Inputs with the true current and desired target poses in the camera frame.
-        pub(crate) fn inputs(&self, base_from_flange: &Pose, base_from_desired_flange: &Pose) -> PbvsInputs {
+        pub(crate) fn inputs(&self, base_from_flange: &Pose, base_from_desired_flange: &Pose) -> ServoInputs<'static> {
             let cam = base_from_flange * self.flange_from_camera;
             let cam_d = base_from_desired_flange * self.flange_from_camera;
-            PbvsInputs {
+            ServoInputs {
                 camera_from_target: cam.inverse() * self.base_from_target,
                 desired_camera_from_target: cam_d.inverse() * self.base_from_target,
                 flange_from_camera: self.flange_from_camera,
                 base_from_flange: *base_from_flange,
+                features: &[],
             }
         }
     }
@@ -358,7 +414,10 @@ mod tests {
             assert_eq!(serde_json::from_str::<ControlLaw>(&json).unwrap(), law);
             assert_eq!(law.name().parse::<ControlLaw>().unwrap(), law);
         }
-        assert!("ibvs".parse::<ControlLaw>().is_err());
+        assert!("IBVS".parse::<ControlLaw>().is_err());
+        for name in ControlLaw::NAMES {
+            assert!(name.parse::<ControlLaw>().is_ok(), "{name}");
+        }
         assert!(serde_json::from_str::<ControlLaw>("\"PAPER\"").is_err());
     }
 

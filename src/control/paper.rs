@@ -27,12 +27,12 @@
 //! desired robot configuration, which the loop need not know). Executed exactly (the
 //! free flyer), both `‖t‖` and `θ` shrink by exactly `(1 − λT)` per step.
 
-use super::{ControlOutput, Gain, PbvsInputs};
+use super::{ControlOutput, Gain, ServoInputs};
 use crate::geometry::{translation_theta_u, Pose};
 use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 
 /// `desiredflange_from_flange` (the paper's T_E^Ed, eq. 24).
-pub fn desired_flange_from_flange(inputs: &PbvsInputs) -> Pose {
+pub fn desired_flange_from_flange(inputs: &ServoInputs) -> Pose {
     let desired_flange_from_target = inputs.flange_from_camera * inputs.desired_camera_from_target;
     let flange_from_target = inputs.flange_from_camera * inputs.camera_from_target;
     desired_flange_from_target * flange_from_target.inverse()
@@ -49,7 +49,7 @@ pub fn task_jacobian(base_r_desired_flange: &Rotation3<f64>) -> Matrix6<f64> {
 
 /// The paper's law: error `ŵ = [t, θu]` of `desiredflange_from_flange`, flange twist in
 /// the base frame `λ·J_task·(−ŵ)`, λ from `gain` at `‖ŵ‖`.
-pub fn compute(inputs: &PbvsInputs, gain: &Gain) -> ControlOutput {
+pub fn compute(inputs: &ServoInputs, gain: &Gain) -> ControlOutput {
     let ed_from_e = desired_flange_from_flange(inputs);
     let w_hat = translation_theta_u(&ed_from_e);
     let lambda = gain.value(w_hat.norm());

@@ -11,7 +11,7 @@
 
 use super::setup::{capture_into, estimate_into, start_run, PbvsSetup, PoseSource};
 use super::{PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep, StopReason, MIN_FEATURES};
-use crate::control::PbvsInputs;
+use crate::control::ServoInputs;
 use crate::estimate::PoseEstimator;
 use crate::geometry::{pose_distance, Pose};
 use crate::robot::RobotModel;
@@ -124,11 +124,12 @@ impl<'a> Servo<'a> {
         };
         // 3. the control error and the flange twist (eq. 24–28)
         let control = self.setup.law.compute(
-            &PbvsInputs {
+            &ServoInputs {
                 camera_from_target,
                 desired_camera_from_target: self.run.desired_camera_from_target,
                 flange_from_camera: self.setup.flange_from_camera,
                 base_from_flange: self.state.base_from_flange,
+                features: &[],
             },
             &self.setup.gain,
         );
