@@ -211,7 +211,7 @@ fn run_pbvs(
     let mut sinks = PbvsSinks {
         recorder: record::pbvs::PbvsRecorder::new(&recording.rec, scenario, setup)
             .map_err(|e| run_err(e.to_string()))?,
-        metrics: PbvsAccumulator::new(lower, upper),
+        metrics: PbvsAccumulator::new(lower, upper).with_image(scenario.camera.size()),
         trace,
         pacer,
     };
@@ -378,7 +378,7 @@ pub fn differences_table(metrics: &RunMetrics) -> String {
 }
 
 /// The paper's report: the scenario files, in order, and what each shows.
-pub const REPORT_SCENARIOS: [(&str, &str); 5] = [
+pub const REPORT_SCENARIOS: [(&str, &str); 8] = [
     (
         "paper_pose_estimation.json",
         "Figures 5–10: the pose along a camera path, truth against POSIT, the EKF and EPnP",
@@ -398,6 +398,18 @@ pub const REPORT_SCENARIOS: [(&str, &str); 5] = [
     (
         "compare_pbvs_estimators.json",
         "Every estimator and the truth in the loop from the same start, overlaid",
+    ),
+    (
+        "compare_servo_laws.json",
+        "The paper's PBVS, c*Mc, IBVS and 2½-D from the paper's start with the same noise, overlaid",
+    ),
+    (
+        "compare_servo_laws_optical_axis.json",
+        "The textbook case, a start turned 150° about the optical axis: IBVS's retreat, PBVS's feature excursion, 2½-D doing neither",
+    ),
+    (
+        "ekf_control_input.json",
+        "The EKF with the commanded camera motion as control input against the constant-velocity EKF and EPnP, with and without latency",
     ),
 ];
 

@@ -198,9 +198,31 @@ pub struct PbvsSpec {
     pub desired: ConfigurationSpec,
     /// Where the servo starts.
     pub start: ConfigurationSpec,
-    /// The control law: `paper` (eq. 24–28), `c*Mc` or `cMo`.
+    /// The control law: `paper` (eq. 24–28), `c*Mc`, `cMo`, `ibvs` (`ibvs-desired`,
+    /// `ibvs-mean`) or `2.5d`.
     #[serde(default = "default_law")]
     pub law: String,
+    /// IBVS: where the interaction matrix is evaluated, `current` (default), `desired`
+    /// or `mean` (with `"law": "ibvs"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interaction: Option<crate::control::features::Interaction>,
+    /// IBVS: the depths of the interaction matrix, `estimated` (default, from the pose in
+    /// the loop) or `true`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<crate::control::features::Depth>,
+    /// Whole frames between an image and the command computed from it (default 0).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub latency_frames: usize,
+    /// The EKF takes the camera's commanded motion as the control input of its
+    /// prediction (default false: constant velocity, the paper's eq. 16).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub control_input: bool,
+    /// The runs, when they differ by more than the estimator: each may set its own
+    /// `estimator` (or `truth`), `law`, `interaction`, `depth`, `latency_frames`,
+    /// `control_input` and `name`; unset, the section's. Empty (default): one run per
+    /// estimator (and `truth` with `include_truth`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub runs: Vec<RunSpec>,
     /// λ: `{"constant": 2.0}` or `{"adaptive": {"zero": …, "infinity": …, "slope_at_zero": …}}`.
     #[serde(default)]
     pub gain: crate::control::Gain,
@@ -218,6 +240,39 @@ pub struct PbvsSpec {
     pub include_truth: bool,
 }
 
+/// One run of a PBVS experiment with `runs`: what differs from the section.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// The run's name in the recording and the metrics (default: from its law and
+    /// estimator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The estimator in the loop, one of the scenario's `estimators`, or `truth`
+    /// (default: the scenario's estimator when it lists one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<String>,
+    /// The law (default: the section's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub law: Option<String>,
+    /// IBVS interaction (default: the section's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interaction: Option<crate::control::features::Interaction>,
+    /// IBVS depths (default: the section's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<crate::control::features::Depth>,
+    /// Latency in frames (default: the section's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_frames: Option<usize>,
+    /// The EKF's control input (default: the section's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control_input: Option<bool>,
+}
+
+fn is_zero_usize(x: &usize) -> bool {
+    *x == 0
+}
+
 impl PbvsSpec {
     /// A section with these four and every other field at its default (the paper's
     /// law, λ = 2, 1 mm / 0.1° on 3 frames, 500 steps, no truth run).
@@ -229,6 +284,11 @@ impl PbvsSpec {
             desired,
             start,
             law: default_law(),
+            interaction: None,
+            depth: None,
+            latency_frames: 0,
+            control_input: false,
+            runs: Vec::new(),
             gain: Default::default(),
             solver: Default::default(),
             tolerances: TolerancesSpec::default(),

@@ -9,7 +9,12 @@
 //! Columns, PBVS experiment: `run, step, time, q1…qn` (DH joint angles, rad),
 //! `camera_x…camera_qw` (the camera in the robot base frame), `true_X…true_yaw`,
 //! `est_X…est_yaw` (the estimate in the loop; empty for the truth run or a failed
-//! estimate), `error_tx…error_rz` (the control law's error [t (m), θu (rad)]).
+//! estimate), `error_tx…error_rz` (the control law's error [t (m), θu (rad)]), then what
+//! the robot was asked and did (base frame, m/s and rad/s; empty on a step that did not
+//! move): `twist_vx…twist_wz` (the flange twist commanded, after any latency),
+//! `achieved_vx…achieved_wz` (what the executed joint rates produce),
+//! `residual_vx…residual_wz` (the part no joint rates can produce) and
+//! `limited_vx…limited_wz` (what joint limits and saturation removed).
 
 use crate::geometry::{vector_from_pose, Pose};
 use crate::sim::pbvs::{PbvsRunStart, PbvsStep};
@@ -19,6 +24,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 const POSE: [&str; 6] = ["X", "Y", "Z", "roll", "pitch", "yaw"];
+const TWIST: [&str; 6] = ["vx", "vy", "vz", "wx", "wy", "wz"];
 const CAMERA: [&str; 7] = [
     "camera_x",
     "camera_y",
@@ -116,16 +122,15 @@ impl Trace {
         h.extend(POSE.iter().map(|c| format!("true_{c}")));
         h.extend(POSE.iter().map(|c| format!("est_{c}")));
         h.extend(["error_tx", "error_ty", "error_tz", "error_rx", "error_ry", "error_rz"].map(String::from));
+        for part in ["twist", "achieved", "residual", "limited"] {
+            h.extend(TWIST.iter().map(|c| format!("{part}_{c}")));
+        }
         h
     }
 
     /// One PBVS step.
     pub fn pbvs_row(&mut self, run: &PbvsRunStart, s: &PbvsStep) -> Result<(), String> {
-        let mut cells = vec![
-            run.source.name().to_string(),
-            s.step.to_string(),
-            format!("{:.6}", s.time),
-        ];
+        let mut cells = vec![run.run.name.clone(), s.step.to_string(), format!("{:.6}", s.time)];
         cells.extend(s.q.iter().map(|v| format!("{v:.9}")));
         cells.extend(camera_cells(&s.base_from_camera));
         cells.extend(pose_cells(&s.camera_from_target));
@@ -136,6 +141,19 @@ impl Trace {
         match &s.control {
             Some(c) => cells.extend(c.error.iter().map(|v| format!("{v:.9}"))),
             None => cells.extend(std::iter::repeat_n(String::new(), 6)),
+        }
+        match &s.motion {
+            Some(m) => {
+                for twist in [
+                    &m.commanded_twist_base,
+                    &m.achieved_twist_base,
+                    &m.least_squares_residual,
+                    &m.limited_twist_base,
+                ] {
+                    cells.extend(twist.iter().map(|v| format!("{v:.9}")));
+                }
+            }
+            None => cells.extend(std::iter::repeat_n(String::new(), 24)),
         }
         self.row(&cells)
     }

@@ -55,8 +55,8 @@ struct Run {
 }
 
 impl Run {
-    fn name(&self) -> &'static str {
-        self.start.source.name()
+    fn name(&self) -> &str {
+        &self.start.run.name
     }
     fn last(&self) -> &PbvsStep {
         self.steps.last().expect("a run has at least one step")
@@ -111,7 +111,7 @@ fn simulate(s: &Scenario) -> (PbvsSetup, Vec<Run>) {
     let mut c = Collect {
         runs: Vec::new(),
         current: None,
-        metrics: PbvsAccumulator::new(lower.clone(), upper.clone()),
+        metrics: PbvsAccumulator::new(lower.clone(), upper.clone()).with_image(s.camera.size()),
     };
     let ends = pbvs::run(s, &setup, &mut c).unwrap();
     assert_eq!(ends.len(), setup.runs.len());
@@ -193,7 +193,7 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
                 "{at}: joints {:?} clamped, not stopped",
                 m.clamped
             );
-            check_residual(setup, s, m, &at);
+            check_residual(setup, run, s, m, &at);
         }
         // the controller's angles never leave the limits
         assert_eq!(s.controller_q.len(), lower.len(), "{at}");
@@ -270,7 +270,7 @@ fn svd_dls(j: &nalgebra::DMatrix<f64>, twist: &nalgebra::Vector6<f64>, damping: 
 /// The motion's residual is `ẋ − J·q̇` for the damped least-squares rates computed here
 /// independently, the achieved twist is `J·q̇` of the executed rates, and with nothing
 /// held, saturated or stopped `‖J·q̇ − ẋ‖` of the executed rates is the residual.
-fn check_residual(setup: &PbvsSetup, s: &PbvsStep, m: &vservo::robot::MotionReport, at: &str) {
+fn check_residual(setup: &PbvsSetup, run: &Run, s: &PbvsStep, m: &vservo::robot::MotionReport, at: &str) {
     let RobotModel::Arm(a) = &setup.start else {
         assert_eq!(
             m.least_squares_residual,
@@ -284,11 +284,13 @@ fn check_residual(setup: &PbvsSetup, s: &PbvsStep, m: &vservo::robot::MotionRepo
     let j = arm.jacobian(&s.q);
     let jd = nalgebra::DMatrix::from_fn(6, j.ncols(), |r, c| j[(r, c)]);
     let twist = m.commanded_twist_base;
-    assert_eq!(
-        twist,
-        s.control.as_ref().unwrap().flange_twist_base,
-        "{at}: the law's twist is commanded"
-    );
+    if run.start.run.latency_frames == 0 {
+        assert_eq!(
+            twist,
+            s.control.as_ref().unwrap().flange_twist_base,
+            "{at}: the law's twist is commanded"
+        );
+    }
     // controller rates ċ = C·q̇ and J_c = J·C⁻¹: the least-squares problem in ċ
     let jc = &jd * arm.limits().dh_from_controller();
     let free = svd_dls(&jc, &twist, setup.solver.damping);
@@ -1013,10 +1015,48 @@ fn bad_pbvs_sections_name_the_field() {
     assert_eq!(e.field, "pbvs.desired.q_deg[4]", "{e}");
     let e = with(&|v| v["pbvs"]["robot"]["upper_deg"] = json!([180, 110, 0]));
     assert_eq!(e.field, "pbvs.robot.upper_deg", "{e}");
-    // an unknown law
-    let e = with(&|v| v["pbvs"]["law"] = json!("ibvs"));
+    // an unknown law, with the nearest known one
+    let e = with(&|v| v["pbvs"]["law"] = json!("ibvz"));
     assert_eq!(e.field, "pbvs.law", "{e}");
-    assert!(e.message.contains("ibvs"), "{e}");
+    assert!(e.message.contains("did you mean `ibvs`"), "{e}");
+    // IBVS options on laws that have none, contradictions, runs
+    let e = with(&|v| v["pbvs"]["interaction"] = json!("mean"));
+    assert_eq!(e.field, "pbvs.interaction", "{e}");
+    let e = with(&|v| {
+        v["pbvs"]["law"] = json!("ibvs-desired");
+        v["pbvs"]["interaction"] = json!("mean");
+    });
+    assert_eq!(e.field, "pbvs.interaction", "{e}");
+    let e = with(&|v| v["pbvs"]["depth"] = json!("true"));
+    assert_eq!(e.field, "pbvs.depth", "{e}");
+    let e = with(&|v| v["pbvs"]["interaction"] = json!("middle"));
+    assert_eq!(e.field, "pbvs.interaction", "{e}");
+    let e = with(&|v| v["pbvs"]["latency_frames"] = json!(1000));
+    assert_eq!(e.field, "pbvs.latency_frames", "{e}");
+    let e = with(&|v| v["pbvs"]["control_input"] = json!(true));
+    assert_eq!(e.field, "pbvs.control_input", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "2.5d" }, { "law": "ibvs", "control_input": true }]));
+    assert_eq!(e.field, "pbvs.runs[1].control_input", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "2.5d" }, { "law": "2.5d" }]));
+    assert_eq!(e.field, "pbvs.runs[1].name", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "paper", "name": "a/b" }]));
+    assert_eq!(e.field, "pbvs.runs[0].name", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "estimator": "posit" }]));
+    assert_eq!(e.field, "pbvs.runs[0].estimator", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "cMo", "depth": "true" }]));
+    assert_eq!(e.field, "pbvs.runs[0].depth", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "ibvs", "latency_frames": 101 }]));
+    assert_eq!(e.field, "pbvs.runs[0].latency_frames", "{e}");
+    let e = with(&|v| v["pbvs"]["runs"] = json!([{ "law": "ibvs", "colour": 1 }]));
+    assert!(
+        e.field.starts_with("pbvs.runs[0]") && e.message.contains("colour"),
+        "{e}"
+    );
+    let e = with(&|v| {
+        v["pbvs"]["include_truth"] = json!(true);
+        v["pbvs"]["runs"] = json!([{ "law": "ibvs" }]);
+    });
+    assert_eq!(e.field, "pbvs.include_truth", "{e}");
     // a target not in view at the desired configuration (above the camera, behind it)
     let e = with(&|v| v["pbvs"]["target_pose"]["xyz"] = json!([0.30, 0.02, 1.5]));
     assert_eq!(e.field, "pbvs.desired", "{e}");
@@ -1140,4 +1180,241 @@ fn averaging_desired_images_shrinks_the_desired_pose_bias() {
         a[0].start.desired_camera_from_target,
         b[0].start.desired_camera_from_target
     );
+}
+
+// ---------------------------------------------------------------- 9. IBVS and 2½-D
+
+/// The truth and EPnP runs of `laws`, on `v`'s scenario.
+fn with_law_runs(v: &mut Value, laws: &[&str]) {
+    let mut runs = Vec::new();
+    for law in laws {
+        for estimator in ["truth", "epnp"] {
+            runs.push(json!({ "law": law, "estimator": estimator, "name": format!("{law}-{estimator}") }));
+        }
+    }
+    v["estimators"] = json!(["epnp"]);
+    v["pbvs"]["include_truth"] = json!(false);
+    v["pbvs"]["runs"] = json!(runs);
+}
+
+#[test]
+fn ibvs_and_two_and_half_d_converge_on_the_arm_from_twenty_random_starts() {
+    let (tol_t, tol_r) = (1e-3, 0.1f64.to_radians());
+    let mut steps: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for seed in 0..20u64 {
+        let mut v = paper_noise_free();
+        v["seed"] = json!(seed);
+        v["pbvs"]["start"] = json!({ "random_spread_deg": 30 });
+        v["pbvs"]["max_steps"] = json!(1000);
+        with_law_runs(&mut v, &["ibvs", "ibvs-mean", "2.5d"]);
+        let (_, runs) = simulate(&parse(&v));
+        assert_eq!(runs.len(), 6);
+        for run in &runs {
+            let name = run.name();
+            assert_eq!(run.end.stop, StopReason::Converged, "seed {seed} {name}");
+            let (t, r) = run.last().true_error;
+            assert!(
+                t <= tol_t && r <= tol_r,
+                "seed {seed} {name}: true error {:.4} mm {:.4}°",
+                t * 1e3,
+                r.to_degrees()
+            );
+            steps.entry(name.to_string()).or_default().push(run.steps.len());
+        }
+    }
+    eprintln!("the Catalyst-5T, 20 random starts (±30°), noise-free, steps to 1 mm / 0.1° on 3 frames:");
+    for (name, v) in &steps {
+        eprintln!(
+            "  {name:<16} median {:>5.1}  max {:>3}",
+            median(v),
+            v.iter().max().unwrap()
+        );
+    }
+    // noise-free EPnP gives the true depths: its runs step as the truth's
+    for law in ["ibvs", "ibvs-mean", "2.5d"] {
+        assert_eq!(steps[&format!("{law}-epnp")], steps[&format!("{law}-truth")], "{law}");
+    }
+}
+
+#[test]
+fn ibvs_and_two_and_half_d_converge_on_the_free_flyer_from_twenty_random_starts() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
+    let desired = Pose::from_parts(Translation3::new(0.01, -0.02, -0.5), UnitQuaternion::identity());
+    let mut steps: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    let mut done = 0;
+    while done < 20 {
+        // a start within 8 cm and 40° of the desired pose, the whole cube in view
+        let axis = nalgebra::Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let turn = UnitQuaternion::from_scaled_axis(axis.normalize() * rng.random_range(0.0..40f64.to_radians()));
+        let shift = Translation3::new(
+            rng.random_range(-0.08..0.08),
+            rng.random_range(-0.08..0.08),
+            rng.random_range(-0.08..0.08),
+        );
+        let start = Pose::from_parts(shift, UnitQuaternion::identity())
+            * desired
+            * Pose::from_parts(Translation3::identity(), turn);
+        let mut v = free_flyer_scenario(None);
+        v["pbvs"]["desired"] = json!({ "flange": pose_spec(&desired) });
+        v["pbvs"]["start"] = json!({ "flange": pose_spec(&start) });
+        v["pbvs"]["max_steps"] = json!(1000);
+        with_law_runs(&mut v, &["ibvs", "ibvs-mean", "ibvs-desired", "2.5d"]);
+        let Ok(s) = Scenario::from_json(&v.to_string(), "<test>") else {
+            continue; // the cube not wholly in view from this start: draw again
+        };
+        done += 1;
+        let (_, runs) = simulate(&s);
+        for run in &runs {
+            let name = run.name();
+            assert_eq!(run.end.stop, StopReason::Converged, "start {done} {name}");
+            let (t, r) = run.last().true_error;
+            assert!(
+                t <= 1e-3 && r <= 0.1f64.to_radians(),
+                "start {done} {name}: {t} m {r} rad"
+            );
+            steps.entry(name.to_string()).or_default().push(run.steps.len());
+        }
+    }
+    eprintln!("the free flyer, 20 random starts (±8 cm, ≤ 40°), noise-free, steps to 1 mm / 0.1° on 3 frames:");
+    for (name, v) in &steps {
+        eprintln!(
+            "  {name:<16} median {:>5.1}  max {:>3}",
+            median(v),
+            v.iter().max().unwrap()
+        );
+    }
+}
+
+#[test]
+fn a_turn_about_the_optical_axis_makes_ibvs_retreat_and_pbvs_features_wander() {
+    let file = "compare_servo_laws_optical_axis.json";
+    let s = Scenario::load(&scenario_path(file)).unwrap();
+    let (setup, runs) = simulate(&s);
+    let names: Vec<&str> = runs.iter().map(|r| r.name()).collect();
+    assert_eq!(names, ["paper", "cdMc", "ibvs", "ibvs-mean", "2.5d"]);
+    let m = |name: &str| &runs.iter().find(|r| r.name() == name).unwrap().metrics;
+    for r in &runs {
+        assert!(r.metrics.converged, "{}: {}", r.name(), r.metrics.stop);
+        eprintln!(
+            "optical axis, {:<9} {:>3} steps: retreat {:6.1} mm, closest to the border {:5.1} px, excursion {:5.1} px",
+            r.name(),
+            r.metrics.steps,
+            r.metrics.max_retreat_mm,
+            r.metrics.min_border_margin_px,
+            r.metrics.feature_excursion_px
+        );
+    }
+    // IBVS retreats, clearly more than 2½-D (measured 122 mm against 0.5)
+    assert!(m("ibvs").max_retreat_mm > 50.0, "{}", m("ibvs").max_retreat_mm);
+    assert!(m("2.5d").max_retreat_mm < 5.0 && m("ibvs").max_retreat_mm > 20.0 * m("2.5d").max_retreat_mm);
+    // PBVS turns the camera in place (no retreat) and the features swing towards the
+    // image's shorter side (measured 110 px closer to the border than at either end);
+    // 2½-D keeps them in (0 px)
+    for pbvs in ["paper", "cdMc"] {
+        assert!(m(pbvs).max_retreat_mm < 5.0, "{pbvs}");
+        assert!(
+            m(pbvs).feature_excursion_px > 50.0,
+            "{pbvs}: {}",
+            m(pbvs).feature_excursion_px
+        );
+    }
+    assert!(
+        m("2.5d").feature_excursion_px < 10.0,
+        "{}",
+        m("2.5d").feature_excursion_px
+    );
+    // the retreat is the camera's: the true depth of the target, against the two ends
+    let ibvs = runs.iter().find(|r| r.name() == "ibvs").unwrap();
+    let depth = |s: &PbvsStep| s.camera_from_target.translation.vector.z;
+    let deepest = ibvs.steps.iter().map(depth).fold(f64::NEG_INFINITY, f64::max);
+    let ends = depth(&ibvs.steps[0]).max(setup.desired_camera_from_target().translation.vector.z);
+    assert!(((deepest - ends) * 1e3 - m("ibvs").max_retreat_mm).abs() < 1e-9);
+    // the start is the desired configuration turned about the optical axis
+    let start = &ibvs.steps[0];
+    let d = setup.desired_camera_from_target().inverse() * start.camera_from_target;
+    assert!((d.rotation.angle() - 150f64.to_radians()).abs() < 1e-9);
+    // the recording carries the figures of both
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("oa.rrd");
+    run_scenario(&s, &Sink::Save(out.clone())).unwrap();
+    let summary = read_recording(&out).unwrap();
+    for run in &names {
+        for series in ["servo/border_margin_px", "servo/image_error_px", "fig13_z"] {
+            let values = &summary.scalars[&format!("/plots/{series}/{run}")];
+            assert!(
+                !values.is_empty() && values.iter().all(|(_, x)| x.is_finite()),
+                "{series}/{run}"
+            );
+        }
+    }
+    let margins = &summary.scalars["/plots/servo/border_margin_px/paper"];
+    let least = margins.iter().map(|(_, x)| *x).fold(f64::INFINITY, f64::min);
+    assert!(
+        (least - m("paper").min_border_margin_px).abs() < 1e-9,
+        "the plot is the metric"
+    );
+}
+
+#[test]
+fn latency_delays_every_command_by_whole_frames() {
+    for latency in [0usize, 1, 4] {
+        let mut v = scenario_value("paper_pbvs_epnp.json");
+        v["pbvs"]["latency_frames"] = json!(latency);
+        let (_, runs) = simulate(&parse(&v));
+        let run = &runs[0];
+        assert_eq!(run.end.stop, StopReason::Converged, "latency {latency}");
+        for (k, s) in run.steps[..run.steps.len() - 1].iter().enumerate() {
+            let executed = s.motion.as_ref().unwrap().commanded_twist_base;
+            if k < latency {
+                assert_eq!(
+                    executed,
+                    nalgebra::Vector6::zeros(),
+                    "latency {latency} step {k}: no command yet"
+                );
+            } else {
+                let computed = run.steps[k - latency].control.as_ref().unwrap().flange_twist_base;
+                assert_eq!(executed, computed, "latency {latency} step {k}");
+            }
+        }
+        eprintln!("latency {latency} frames: converged in {} steps", run.steps.len());
+    }
+}
+
+#[test]
+fn the_ekf_told_the_camera_motion_tracks_better_with_and_without_latency() {
+    let s = Scenario::load(&scenario_path("ekf_control_input.json")).unwrap();
+    let (_, runs) = simulate(&s);
+    let m = |name: &str| &runs.iter().find(|r| r.name() == name).unwrap().metrics;
+    for r in &runs {
+        assert!(r.metrics.converged, "{}", r.name());
+        eprintln!(
+            "{:<11} {:>3} steps, RMS estimation error {:.3} mm / {:.3}°, true error at the stop {:.2} mm / {:.3}°",
+            r.name(),
+            r.metrics.steps,
+            r.metrics.rms_estimation_error_mm,
+            r.metrics.rms_estimation_error_deg,
+            r.metrics.final_flange_error_mm,
+            r.metrics.final_flange_error_deg
+        );
+    }
+    for lag in ["", "-lag5"] {
+        let (cv, u, epnp) = (
+            m(&format!("ekf{lag}")),
+            m(&format!("ekf-u{lag}")),
+            m(&format!("epnp{lag}")),
+        );
+        // measured: 0.104° against 0.205° (no latency), 0.109° against 0.277° (5 frames)
+        assert!(u.rms_estimation_error_deg < 0.6 * cv.rms_estimation_error_deg, "{lag}");
+        assert!(
+            u.rms_estimation_error_deg < 0.7 * epnp.rms_estimation_error_deg,
+            "{lag}"
+        );
+    }
+    // without the input, latency makes the constant-velocity EKF lag more
+    assert!(m("ekf-lag5").rms_estimation_error_deg > m("ekf").rms_estimation_error_deg);
 }

@@ -25,6 +25,23 @@ pub fn flange_twist_from_camera_twist(
     Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
 }
 
+/// The inverse of [`flange_twist_from_camera_twist`]: the camera's twist `[v_c; ω_c]` in
+/// its own frame when the flange moves with `[v_flange; ω]` (base frame).
+pub fn camera_twist_from_flange_twist(
+    flange_twist_base: &Vector6<f64>,
+    base_from_flange: &Pose,
+    flange_from_camera: &Pose,
+) -> Vector6<f64> {
+    let base_from_camera = base_from_flange * flange_from_camera;
+    let v_f = Vector3::new(flange_twist_base[0], flange_twist_base[1], flange_twist_base[2]);
+    let w = Vector3::new(flange_twist_base[3], flange_twist_base[4], flange_twist_base[5]);
+    let lever = base_from_camera.translation.vector - base_from_flange.translation.vector;
+    let to_camera = base_from_camera.rotation.inverse();
+    let v_c = to_camera * (v_f + w.cross(&lever));
+    let w_c = to_camera * w;
+    Vector6::new(v_c.x, v_c.y, v_c.z, w_c.x, w_c.y, w_c.z)
+}
+
 /// The output of a camera-frame law: its error `[t, θu]`, gain and camera twist.
 pub(crate) fn camera_law_output(
     error: Vector6<f64>,
@@ -71,6 +88,9 @@ mod tests {
             let w_c = (c0.rotation.inverse() * c1.rotation).scaled_axis() / h;
             let got = Vector6::new(v_c.x, v_c.y, v_c.z, w_c.x, w_c.y, w_c.z);
             assert!((got - tw_c).norm() < 1e-5, "{got} vs {tw_c}");
+            // and back
+            let back = camera_twist_from_flange_twist(&tw_f, &base_from_flange, &mount);
+            assert!((back - tw_c).norm() < 1e-12 * (1.0 + tw_c.norm()));
         }
     }
 }

@@ -57,12 +57,53 @@ const ERROR_VIEWS: [(&str, &str); 11] = [
     ("visible_features", "Features in view"),
 ];
 
-/// The colour of a run.
-pub fn run_color(source: PoseSource) -> [u8; 3] {
+/// The servo-law views: entity name and title.
+const SERVO_VIEWS: [(&str, &str); 2] = [
+    (
+        "servo/border_margin_px",
+        "Closest feature to the image border (px): the features' excursion",
+    ),
+    (
+        "servo/image_error_px",
+        "Image error: RMS distance of the features to the desired ones (px)",
+    ),
+];
+
+/// The colour of a source: the estimator's, or the truth's.
+pub fn source_color(source: PoseSource) -> [u8; 3] {
     match source {
         PoseSource::Truth => [240, 200, 40],
         PoseSource::Estimator(m) => method_color(m),
     }
+}
+
+/// Colours for runs that differ by more than their estimator (Okabe & Ito's palette).
+const RUN_PALETTE: [[u8; 3]; 7] = [
+    [230, 159, 0],
+    [86, 180, 233],
+    [0, 158, 115],
+    [204, 121, 167],
+    [0, 114, 178],
+    [213, 94, 0],
+    [120, 120, 120],
+];
+
+/// The colour of each run: its estimator's when the runs are one per estimator, a
+/// palette's when they differ otherwise (laws, latency, control input).
+pub fn run_colors(setup: &PbvsSetup) -> Vec<[u8; 3]> {
+    let by_source = setup.runs.iter().all(|r| r.name == r.source.name());
+    setup
+        .runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            if by_source || r.source == PoseSource::Truth {
+                source_color(r.source)
+            } else {
+                RUN_PALETTE[i % RUN_PALETTE.len()]
+            }
+        })
+        .collect()
 }
 
 fn plot_scale(component: usize) -> f64 {
@@ -89,7 +130,7 @@ pub fn camera_path(run: &str, links: usize) -> String {
 
 /// The index entries of Figures 11–16 for a recording.
 pub fn figure_entries(setup: &PbvsSetup, recording: &str) -> Vec<FigureEntry> {
-    let runs: Vec<&str> = setup.runs.iter().map(|r| r.name()).collect();
+    let runs: Vec<&str> = setup.runs.iter().map(|r| r.name.as_str()).collect();
     super::figure_entries_of(&FIGURES, "desired", &runs, recording)
 }
 
@@ -104,8 +145,8 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
         .runs
         .iter()
         .map(|r| {
-            Spatial2DView::new(format!("Camera image — {} (px)", r.name()))
-                .with_origin(format!("/{}/image", camera_path(r.name(), links)))
+            Spatial2DView::new(format!("Camera image — {} (px)", r.name))
+                .with_origin(format!("/{}/image", camera_path(&r.name, links)))
                 .into()
         })
         .collect();
@@ -145,7 +186,13 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
         TextDocumentView::new("Metrics").with_origin("/meta/metrics").into(),
     ])
     .with_name("Scenario and metrics");
-    let mut tabs: Vec<rerun::blueprint::ContainerLike> = vec![main.into()];
+    let mut tabs: Vec<rerun::blueprint::ContainerLike> = Vec::new();
+    if let Some(laws) = servo_laws_tab(setup, links) {
+        tabs.push(laws);
+    } else if let Some(estimation) = estimation_tab(setup, links) {
+        tabs.push(estimation);
+    }
+    tabs.push(main.into());
     if joints > 0 {
         tabs.push(
             Grid::new(arm_views)
@@ -163,12 +210,102 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
         .with_time_panel(TimePanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
 }
 
+/// When the runs servo with more than one law, the tab the recording opens on: the 3-D
+/// scene (the cameras' paths) and every run's image (the features' trails against the
+/// desired ones) beside the camera's depth to the target (Fig. 13: IBVS's retreat), the
+/// features' closest approach to the image border (PBVS's excursion), the image error
+/// and the control error.
+fn servo_laws_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::ContainerLike> {
+    let first = setup.runs.first()?.law;
+    if setup.runs.iter().all(|r| r.law == first) {
+        return None;
+    }
+    let images: Vec<rerun::blueprint::ContainerLike> = setup
+        .runs
+        .iter()
+        .map(|r| {
+            Spatial2DView::new(format!("{} — camera image (px)", r.name))
+                .with_origin(format!("/{}/image", camera_path(&r.name, links)))
+                .into()
+        })
+        .collect();
+    let columns = if images.len() > 4 { 3 } else { 2 };
+    let scene = Vertical::new([
+        Spatial3DView::new("3-D scene: the cameras' paths (robot base frame)")
+            .with_origin("/world")
+            .into(),
+        Grid::new(images).with_grid_columns(columns).into(),
+    ]);
+    let mut plots: Vec<rerun::blueprint::ContainerLike> =
+        vec![
+            TimeSeriesView::new("Depth of the target Z (m): IBVS makes the camera retreat")
+                .with_origin("/plots/fig13_z")
+                .into(),
+        ];
+    plots.extend(
+        SERVO_VIEWS
+            .iter()
+            .map(|&(e, t)| TimeSeriesView::new(t).with_origin(format!("/plots/{e}")).into()),
+    );
+    plots.push(
+        TimeSeriesView::new("Control error ‖t‖ (mm)")
+            .with_origin("/plots/control_error/translation_mm")
+            .into(),
+    );
+    Some(
+        Horizontal::new([scene.into(), Vertical::new(plots).into()])
+            .with_column_shares([1.5, 1.0])
+            .with_name("Servo laws")
+            .into(),
+    )
+}
+
+/// When the runs differ in latency or in the EKF's control input, the tab the recording
+/// opens on: the scene and images beside the estimation error (how well each estimator
+/// tracks the moving camera) and the true error.
+fn estimation_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::ContainerLike> {
+    if !setup.runs.iter().any(|r| r.latency_frames > 0 || r.control_input) {
+        return None;
+    }
+    let images: Vec<rerun::blueprint::ContainerLike> = setup
+        .runs
+        .iter()
+        .map(|r| {
+            Spatial2DView::new(format!("{} — camera image (px)", r.name))
+                .with_origin(format!("/{}/image", camera_path(&r.name, links)))
+                .into()
+        })
+        .collect();
+    let scene = Vertical::new([
+        Spatial3DView::new("3-D scene (robot base frame)")
+            .with_origin("/world")
+            .into(),
+        Tabs::new(images).into(),
+    ]);
+    let plots: Vec<rerun::blueprint::ContainerLike> = [
+        ("estimation_error/rotation_deg", "Estimation error θ (deg)"),
+        ("estimation_error/translation_mm", "Estimation error ‖t‖ (mm)"),
+        ("true_error/rotation_deg", "True flange error θ (deg)"),
+        ("true_error/translation_mm", "True flange error ‖t‖ (mm)"),
+    ]
+    .iter()
+    .map(|&(e, t)| TimeSeriesView::new(t).with_origin(format!("/plots/{e}")).into())
+    .collect();
+    Some(
+        Horizontal::new([scene.into(), Grid::new(plots).with_grid_columns(2).into()])
+            .with_column_shares([1.0, 1.6])
+            .with_name("Estimation in the loop")
+            .into(),
+    )
+}
+
 /// Logs a PBVS experiment as it runs (see [`crate::sim::pbvs::PbvsObserver`]).
 pub struct PbvsRecorder<'a> {
     rec: &'a RecordingStream,
     scenario: &'a Scenario,
     setup: &'a PbvsSetup,
     links: usize,
+    colors: Vec<[u8; 3]>,
     /// The last step at which the shared series (desired, limits) were logged.
     shared_until: Option<usize>,
     trails: Vec<Vec<[f32; 2]>>,
@@ -176,6 +313,8 @@ pub struct PbvsRecorder<'a> {
     camera_trail: Vec<[f32; 3]>,
     lower_deg: Vec<f64>,
     upper_deg: Vec<f64>,
+    /// The run's desired pixel of each target point.
+    desired_pixels: Vec<Option<nalgebra::Point2<f64>>>,
 }
 
 impl<'a> PbvsRecorder<'a> {
@@ -186,6 +325,7 @@ impl<'a> PbvsRecorder<'a> {
         rec.log_static("world/target", &rerun::TransformAxes3D::new(0.05))?;
         log_target(rec, "world/target", &scenario.target(), TRUTH_COLOR, 0.002, false)?;
         let links = setup.link_count();
+        let colors = run_colors(setup);
         for &(_, _, entity, _) in &FIGURES {
             log_series_style(rec, &format!("plots/{entity}/desired"), "desired", TRUTH_COLOR)?;
         }
@@ -200,8 +340,8 @@ impl<'a> PbvsRecorder<'a> {
             log_series_style(rec, &format!("plots/joints/J{j}/lower"), "lower limit", [150, 150, 150])?;
             log_series_style(rec, &format!("plots/joints/J{j}/upper"), "upper limit", [150, 150, 150])?;
         }
-        for run in &setup.runs {
-            let (name, color) = (run.name(), run_color(*run));
+        for (run, &color) in setup.runs.iter().zip(&colors) {
+            let name = run.name.as_str();
             for &(_, _, entity, _) in &FIGURES {
                 log_series_style(rec, &format!("plots/{entity}/{name}"), name, color)?;
             }
@@ -209,7 +349,7 @@ impl<'a> PbvsRecorder<'a> {
                 log_series_style(rec, &format!("plots/joints/J{j}/{name}"), name, color)?;
                 log_series_style(rec, &format!("plots/joint_rates/J{j}/{name}"), name, color)?;
             }
-            for &(entity, _) in &ERROR_VIEWS {
+            for &(entity, _) in ERROR_VIEWS.iter().chain(&SERVO_VIEWS) {
                 log_series_style(rec, &format!("plots/{entity}/{name}"), name, color)?;
             }
             // the arm's frames as small axes, the camera model under the last link
@@ -238,18 +378,20 @@ impl<'a> PbvsRecorder<'a> {
             scenario,
             setup,
             links,
+            colors,
             shared_until: None,
             trails: Vec::new(),
             target_points: scenario.target().points3(),
             camera_trail: Vec::new(),
             lower_deg,
             upper_deg,
+            desired_pixels: Vec::new(),
         })
     }
 
     /// A run begins: its desired image.
     pub fn run_start(&mut self, run: &PbvsRunStart) -> Result<(), RecordError> {
-        let name = run.source.name();
+        let name = run.run.name.as_str();
         let cam = camera_path(name, self.links);
         let c = TRUTH_COLOR;
         let desired = pixels_f32(&run.desired_observation.pixels);
@@ -262,14 +404,20 @@ impl<'a> PbvsRecorder<'a> {
         )?;
         self.trails = vec![Vec::new(); self.scenario.target().points.len()];
         self.camera_trail.clear();
+        self.desired_pixels = vec![None; self.trails.len()];
+        for (&id, p) in run.desired_observation.ids.iter().zip(&run.desired_observation.pixels) {
+            if let Some(slot) = self.desired_pixels.get_mut(id) {
+                *slot = Some(*p);
+            }
+        }
         Ok(())
     }
 
     /// Log one step of a run.
     pub fn step(&mut self, run: &PbvsRunStart, s: &PbvsStep) -> Result<(), RecordError> {
         let rec = self.rec;
-        let name = run.source.name();
-        let color = run_color(run.source);
+        let name = run.run.name.as_str();
+        let color = self.colors.get(run.index).copied().unwrap_or(TRUTH_COLOR);
         let rgb = rerun::Color::from_rgb(color[0], color[1], color[2]);
         set_time(rec, s.step, s.time);
         // the arm: the chain of link transforms, and the links between joint origins
@@ -414,6 +562,37 @@ impl<'a> PbvsRecorder<'a> {
             &format!("plots/visible_features/{name}"),
             s.observation.len() as f64,
         )?;
+        // the features against the border and against the desired ones
+        let [w, h] = self.scenario.camera.size();
+        let margin = s
+            .observation
+            .pixels
+            .iter()
+            .map(|p| p.x.min(w - p.x).min(p.y).min(h - p.y))
+            .reduce(f64::min);
+        if let Some(m) = margin {
+            log_scalar(rec, &format!("plots/servo/border_margin_px/{name}"), m)?;
+        }
+        let (sum, n) = s
+            .observation
+            .ids
+            .iter()
+            .zip(&s.observation.pixels)
+            .filter_map(|(&id, p)| {
+                self.desired_pixels
+                    .get(id)
+                    .copied()
+                    .flatten()
+                    .map(|d| (p - d).norm_squared())
+            })
+            .fold((0.0, 0usize), |(s, n), d2| (s + d2, n + 1));
+        if n > 0 {
+            log_scalar(
+                rec,
+                &format!("plots/servo/image_error_px/{name}"),
+                (sum / n as f64).sqrt(),
+            )?;
+        }
         Ok(())
     }
 

@@ -8,7 +8,9 @@
 //! nothing here calls into the simulation.
 
 use super::{ConfigurationSpec, PbvsSpec, RobotKind, Scenario, ScenarioError, MAX_STEPS};
+use crate::control::features::{Depth, Interaction};
 use crate::control::{ControlLaw, Gain, JointRateSolver, Tolerances};
+use crate::estimate::Method;
 use crate::geometry::Pose;
 use crate::robot::{catalyst5t, ArmRobot, DhLink, FreeFlyer, JointLimits, RobotModel, SerialArm};
 use nalgebra::DMatrix;
@@ -24,6 +26,88 @@ pub const MAX_DESIRED_FRAMES: usize = 1000;
 /// The random-start stream's seed offset: the start has a stream of its own, so drawing
 /// it does not change the pixel noise.
 const START_STREAM: u64 = 0x5eed_57a7_0000_0001;
+
+/// The most frames of latency a scenario may ask for.
+pub const MAX_LATENCY_FRAMES: usize = 100;
+
+/// What is in the loop: an estimator, or the true pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum PoseSource {
+    /// The true relative pose (a reference run).
+    Truth,
+    /// An estimator on the camera's images.
+    Estimator(Method),
+}
+
+impl PoseSource {
+    /// `truth` or the estimator's name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            PoseSource::Truth => "truth",
+            PoseSource::Estimator(m) => m.as_str(),
+        }
+    }
+}
+
+/// One run of a PBVS experiment: what is in the loop and how it is servoed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PbvsRun {
+    /// Its name in the metrics, the plots' legends and the recording's entity paths:
+    /// letters, digits, `.`, `-` and `_` only.
+    pub name: String,
+    /// The estimator in the loop, or the truth.
+    pub source: PoseSource,
+    /// The law.
+    pub law: ControlLaw,
+    /// Where IBVS takes its depths (other laws ignore it).
+    pub depth: Depth,
+    /// Whole frames between an image and the command computed from it.
+    pub latency_frames: usize,
+    /// The estimator is told the camera's commanded motion (the EKF uses it).
+    pub control_input: bool,
+}
+
+impl PbvsRun {
+    /// A run named after its source (`truth` or the estimator), with these settings.
+    pub fn named_after_source(
+        source: PoseSource,
+        law: ControlLaw,
+        depth: Depth,
+        latency_frames: usize,
+        control_input: bool,
+    ) -> Self {
+        PbvsRun {
+            name: source.name().to_string(),
+            source,
+            law,
+            depth,
+            latency_frames,
+            control_input,
+        }
+    }
+
+    /// Its name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// True for a usable run name: 1 to 64 letters, digits, `.`, `-` or `_` (it becomes
+/// part of the recording's entity paths).
+pub fn is_run_name(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+}
+
+/// A law's part of a default run name: its name, `cdMc` for c\*Mc (as ViSP writes it).
+fn law_part(law: ControlLaw) -> &'static str {
+    match law {
+        ControlLaw::DesiredCameraFromCamera => "cdMc",
+        other => other.name(),
+    }
+}
 
 /// A checked `pbvs` section in the core's types.
 #[derive(Debug, Clone)]
@@ -48,6 +132,14 @@ pub struct ResolvedPbvs {
     pub max_steps: usize,
     /// Desired images averaged before the desired pose is estimated.
     pub desired_frames: usize,
+    /// The section's IBVS depths, latency and control input (each run has its own).
+    pub depth: Depth,
+    /// The section's latency (frames).
+    pub latency_frames: usize,
+    /// The section's control input.
+    pub control_input: bool,
+    /// The runs, in order.
+    pub runs: Vec<PbvsRun>,
 }
 
 fn field_err(file: &str, field: &str, message: impl Into<String>) -> ScenarioError {
@@ -79,13 +171,8 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
     };
     spec.target_pose.check("pbvs.target_pose", file)?;
     let base_from_target = spec.target_pose.pose();
-    let law: ControlLaw = spec.law.parse().map_err(|e: crate::control::ControlError| {
-        let hint = match super::nearest_name(&spec.law, ControlLaw::NAMES) {
-            Some(best) => format!("; did you mean `{best}`?"),
-            None => String::new(),
-        };
-        field_err(file, "pbvs.law", format!("{e}{hint}"))
-    })?;
+    let law = parse_law(&spec.law, "pbvs.law", file)?;
+    let law = with_interaction(law, spec.interaction, "pbvs.interaction", file)?;
     spec.gain
         .validate()
         .map_err(|e| field_err(file, "pbvs.gain", e.to_string()))?;
@@ -181,7 +268,19 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
             "the whole target must be in view at the start",
         ));
     }
+    if spec.latency_frames > MAX_LATENCY_FRAMES {
+        return Err(field_err(
+            file,
+            "pbvs.latency_frames",
+            format!("expected 0 to {MAX_LATENCY_FRAMES} frames, got {}", spec.latency_frames),
+        ));
+    }
+    let runs = resolve_runs(scenario, spec, law, file)?;
     Ok(ResolvedPbvs {
+        depth: spec.depth.unwrap_or_default(),
+        latency_frames: spec.latency_frames,
+        control_input: spec.control_input,
+        runs,
         start,
         desired,
         flange_from_camera,
@@ -194,6 +293,203 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
         desired_frames,
     })
 }
+
+fn parse_law(name: &str, field: &str, file: &str) -> Result<ControlLaw, ScenarioError> {
+    name.parse().map_err(|e: crate::control::ControlError| {
+        let hint = match super::nearest_name(name, ControlLaw::NAMES) {
+            Some(best) => format!("; did you mean `{best}`?"),
+            None => String::new(),
+        };
+        field_err(file, field, format!("{e}{hint}"))
+    })
+}
+
+/// The law with an IBVS interaction choice applied; an error for other laws or a
+/// contradiction (`"law": "ibvs-mean", "interaction": "desired"`).
+fn with_interaction(
+    law: ControlLaw,
+    interaction: Option<Interaction>,
+    field: &str,
+    file: &str,
+) -> Result<ControlLaw, ScenarioError> {
+    match (law, interaction) {
+        (_, None) => Ok(law),
+        (ControlLaw::Ibvs(given), Some(i)) if given == i || given == Interaction::Current => Ok(ControlLaw::Ibvs(i)),
+        (ControlLaw::Ibvs(given), Some(i)) => Err(field_err(
+            file,
+            field,
+            format!("the law `{}` already evaluates the interaction matrix at `{given}`, not `{i}`; use `\"law\": \"ibvs\"`", law.name()),
+        )),
+        (other, Some(_)) => Err(field_err(
+            file,
+            field,
+            format!("only the ibvs law has an interaction matrix, not `{}`", other.name()),
+        )),
+    }
+}
+
+/// The runs: one per estimator (and the truth) with the section's settings, or the
+/// section's `runs`.
+fn resolve_runs(
+    scenario: &Scenario,
+    spec: &PbvsSpec,
+    law: ControlLaw,
+    file: &str,
+) -> Result<Vec<PbvsRun>, ScenarioError> {
+    let depth = spec.depth.unwrap_or_default();
+    let mut runs: Vec<PbvsRun> = Vec::new();
+    if spec.runs.is_empty() {
+        if spec.include_truth {
+            runs.push(PbvsRun::named_after_source(
+                PoseSource::Truth,
+                law,
+                depth,
+                spec.latency_frames,
+                spec.control_input,
+            ));
+        }
+        for &m in &scenario.estimators {
+            runs.push(PbvsRun::named_after_source(
+                PoseSource::Estimator(m),
+                law,
+                depth,
+                spec.latency_frames,
+                spec.control_input,
+            ));
+        }
+    } else {
+        if spec.include_truth {
+            return Err(field_err(
+                file,
+                "pbvs.include_truth",
+                "with `runs`, add a run with `\"estimator\": \"truth\"` instead",
+            ));
+        }
+        if spec.runs.len() > MAX_RUNS {
+            return Err(field_err(
+                file,
+                "pbvs.runs",
+                format!("expected at most {MAX_RUNS} runs, got {}", spec.runs.len()),
+            ));
+        }
+        for (i, r) in spec.runs.iter().enumerate() {
+            let at = |f: &str| format!("pbvs.runs[{i}].{f}");
+            let source = match r.estimator.as_deref() {
+                Some("truth") => PoseSource::Truth,
+                Some(name) => {
+                    let m: Method = name.parse().map_err(|e: String| field_err(file, &at("estimator"), e))?;
+                    if !scenario.estimators.contains(&m) {
+                        return Err(field_err(
+                            file,
+                            &at("estimator"),
+                            format!("`{m}` is not in the scenario's `estimators`"),
+                        ));
+                    }
+                    PoseSource::Estimator(m)
+                }
+                None if scenario.estimators.len() == 1 => PoseSource::Estimator(scenario.estimators[0]),
+                None => {
+                    return Err(field_err(
+                        file,
+                        &at("estimator"),
+                        "expected the run's estimator (or `truth`): the scenario lists several",
+                    ))
+                }
+            };
+            let run_law = match &r.law {
+                Some(name) => parse_law(name, &at("law"), file)?,
+                None => law,
+            };
+            let run_law = with_interaction(run_law, r.interaction, &at("interaction"), file)?;
+            if r.depth.is_some() && !run_law.uses_features() {
+                return Err(field_err(
+                    file,
+                    &at("depth"),
+                    format!("only the ibvs laws use depths, not `{}`", run_law.name()),
+                ));
+            }
+            let latency_frames = r.latency_frames.unwrap_or(spec.latency_frames);
+            if latency_frames > MAX_LATENCY_FRAMES {
+                return Err(field_err(
+                    file,
+                    &at("latency_frames"),
+                    format!("expected 0 to {MAX_LATENCY_FRAMES} frames, got {latency_frames}"),
+                ));
+            }
+            if r.control_input == Some(true) && source != PoseSource::Estimator(Method::Ekf) {
+                return Err(field_err(
+                    file,
+                    &at("control_input"),
+                    format!("only the ekf predicts with a control input, not `{}`", source.name()),
+                ));
+            }
+            let control_input = r.control_input.unwrap_or(spec.control_input);
+            let name = match &r.name {
+                Some(n) => {
+                    if !is_run_name(n) {
+                        return Err(field_err(
+                            file,
+                            &at("name"),
+                            format!("expected 1 to 64 letters, digits, `.`, `-` or `_` (it names entities in the recording), got {n:?}"),
+                        ));
+                    }
+                    n.clone()
+                }
+                None => {
+                    let mut n = law_part(run_law).to_string();
+                    if scenario.estimators.len() > 1 || source == PoseSource::Truth {
+                        n.push('-');
+                        n.push_str(source.name());
+                    }
+                    if control_input && source == PoseSource::Estimator(Method::Ekf) {
+                        n.push_str("-u");
+                    }
+                    if latency_frames > 0 {
+                        n.push_str(&format!("-lag{latency_frames}"));
+                    }
+                    n
+                }
+            };
+            let run = PbvsRun {
+                name,
+                source,
+                law: run_law,
+                depth: r.depth.or(spec.depth).unwrap_or_default(),
+                latency_frames,
+                control_input,
+            };
+            if let Some(j) = runs.iter().position(|o| o.name == run.name) {
+                return Err(field_err(
+                    file,
+                    &at("name"),
+                    format!(
+                        "runs {j} and {i} have the same name `{}`; give each its own `name`",
+                        run.name
+                    ),
+                ));
+            }
+            runs.push(run);
+        }
+    }
+    if spec.depth.is_some() && !runs.iter().any(|r| r.law.uses_features()) {
+        return Err(field_err(
+            file,
+            "pbvs.depth",
+            "only the ibvs laws use depths, and no run uses one",
+        ));
+    }
+    if spec.control_input && !runs.iter().any(|r| r.source == PoseSource::Estimator(Method::Ekf)) {
+        return Err(field_err(
+            file,
+            "pbvs.control_input",
+            "only the ekf predicts with a control input, and no run uses it",
+        ));
+    }
+    Ok(runs)
+}
+
+/// The most runs of a `runs` list.
+pub const MAX_RUNS: usize = 32;
 
 /// Build the arm a scenario describes (`None` for the free flyer).
 fn build_arm(spec: &PbvsSpec, file: &str) -> Result<Option<SerialArm>, ScenarioError> {

@@ -239,6 +239,15 @@ pub struct PbvsRunMetrics {
     pub start_residual_angular_fraction: f64,
     /// Largest excursion beyond a joint limit over the run (degrees; 0 = never).
     pub max_limit_violation_deg: f64,
+    /// The camera's largest retreat (mm): how much farther from the target (its depth
+    /// `Z` in the camera frame) the camera went than at the start or at the goal, whichever
+    /// is farther. IBVS retreats on a large rotation about the optical axis.
+    pub max_retreat_mm: f64,
+    /// The closest any visible feature came to the image border over the run (px).
+    pub min_border_margin_px: f64,
+    /// The features' largest excursion towards the border (px): how much closer to it than
+    /// in the first and the desired image, whichever is closer. PBVS lets features wander.
+    pub feature_excursion_px: f64,
     /// Median wall time of estimation and control per step (µs); machine-dependent.
     pub median_step_time_us: f64,
 }
@@ -293,6 +302,12 @@ impl PbvsMetrics {
 #[derive(Debug, Clone, Default)]
 pub struct PbvsAccumulator {
     current: Option<PbvsRunMetrics>,
+    /// The image size (px), for the border margins; none: margins are not measured.
+    image_size: Option<[f64; 2]>,
+    /// The depth of the target at the start and at the goal, the margins of the first and
+    /// the desired image (this run).
+    depths: (Option<f64>, f64),
+    margins: (Option<f64>, f64),
     sum_sq: (f64, f64, usize),
     times: Vec<u64>,
     lower: Vec<f64>,
@@ -311,12 +326,31 @@ impl PbvsAccumulator {
         }
     }
 
+    /// Measure the features' margins to the border of an image of this size (px).
+    pub fn with_image(mut self, size: [f64; 2]) -> Self {
+        self.image_size = Some(size);
+        self
+    }
+
+    fn margin(&self, pixels: &[nalgebra::Point2<f64>]) -> Option<f64> {
+        let [w, h] = self.image_size?;
+        pixels
+            .iter()
+            .map(|p| p.x.min(w - p.x).min(p.y).min(h - p.y))
+            .reduce(f64::min)
+    }
+
     /// A run begins.
     pub fn run_start(&mut self, run: &crate::sim::pbvs::PbvsRunStart) {
+        self.depths = (None, run.true_desired_camera_from_target.translation.vector.z);
+        self.margins = (
+            None,
+            self.margin(&run.desired_observation.pixels).unwrap_or(f64::INFINITY),
+        );
         let (bias_m, bias_rad) =
             crate::geometry::pose_distance(&run.desired_camera_from_target, &run.true_desired_camera_from_target);
         self.current = Some(PbvsRunMetrics {
-            run: run.source.name().to_string(),
+            run: run.run.name.clone(),
             stop: String::new(),
             converged: false,
             steps: 0,
@@ -338,6 +372,9 @@ impl PbvsAccumulator {
             start_residual_linear_fraction: 0.0,
             start_residual_angular_fraction: 0.0,
             max_limit_violation_deg: 0.0,
+            max_retreat_mm: 0.0,
+            min_border_margin_px: f64::INFINITY,
+            feature_excursion_px: 0.0,
             median_step_time_us: 0.0,
         });
         self.sum_sq = (0.0, 0.0, 0);
@@ -346,9 +383,26 @@ impl PbvsAccumulator {
 
     /// A step was simulated.
     pub fn step(&mut self, s: &crate::sim::pbvs::PbvsStep) {
+        let margin = self.margin(&s.observation.pixels);
+        let depth = s.camera_from_target.translation.vector.z;
+        let first_depth = *self.depths.0.get_or_insert(depth);
+        let farthest_end = first_depth.max(self.depths.1);
+        let first_margin = match (self.margins.0, margin) {
+            (Some(f), _) => Some(f),
+            (None, m) => {
+                self.margins.0 = m;
+                m
+            }
+        };
         let Some(m) = self.current.as_mut() else {
             return;
         };
+        m.max_retreat_mm = m.max_retreat_mm.max((depth - farthest_end) * 1000.0);
+        if let Some(margin) = margin {
+            m.min_border_margin_px = m.min_border_margin_px.min(margin);
+            let closest_end = first_margin.unwrap_or(margin).min(self.margins.1);
+            m.feature_excursion_px = m.feature_excursion_px.max(closest_end - margin);
+        }
         m.steps = s.step + 1;
         m.duration_s = s.time;
         m.final_flange_error_mm = s.true_error.0 * 1000.0;
@@ -406,6 +460,9 @@ impl PbvsAccumulator {
             m.rms_estimation_error_deg = (self.sum_sq.1 / n).sqrt();
             if m.min_visible_features == usize::MAX {
                 m.min_visible_features = 0;
+            }
+            if !m.min_border_margin_px.is_finite() {
+                m.min_border_margin_px = 0.0;
             }
             let mut t = self.times.clone();
             t.sort_unstable();

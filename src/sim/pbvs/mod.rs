@@ -22,8 +22,8 @@ pub mod run;
 pub mod setup;
 
 pub use crate::scenario::pbvs::MAX_LINKS;
-pub use run::{run, run_one};
-pub use setup::{setup, PbvsSetup, PoseSource};
+pub use run::{run, run_one, run_spec, Servo};
+pub use setup::{setup, PbvsRun, PbvsSetup, PoseSource};
 
 use crate::camera::Observation;
 use crate::control::ControlOutput;
@@ -80,8 +80,10 @@ impl fmt::Display for StopReason {
 pub struct PbvsRunStart {
     /// Index of the run.
     pub index: usize,
-    /// What is in the loop.
+    /// What is in the loop (also `run.source`).
     pub source: PoseSource,
+    /// The run: its name, law, depths, latency and control input.
+    pub run: PbvsRun,
     /// The desired image (noisy features of the desired configuration).
     pub desired_observation: Observation,
     /// The desired pose the controller uses (estimated from the desired image).

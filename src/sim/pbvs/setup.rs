@@ -4,33 +4,15 @@
 
 use super::PbvsRunStart;
 use crate::camera::Observation;
+use crate::control::features::Depth;
 use crate::control::{ControlLaw, Gain, JointRateSolver, Tolerances};
 use crate::estimate::{ekf::EkfInit, make_estimator, EstimateError, Method, PoseEstimate, PoseEstimator};
 use crate::geometry::Pose;
 use crate::robot::RobotModel;
+pub use crate::scenario::pbvs::{PbvsRun, PoseSource};
 use crate::scenario::{PbvsSpec, Scenario, ScenarioError};
 use nalgebra::Point3;
 use rand::Rng;
-use serde::Serialize;
-
-/// What is in the loop: an estimator, or the true pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum PoseSource {
-    /// The true relative pose (a reference run).
-    Truth,
-    /// An estimator on the camera's images.
-    Estimator(Method),
-}
-
-impl PoseSource {
-    /// The run's name: `truth` or the estimator's.
-    pub fn name(&self) -> &'static str {
-        match self {
-            PoseSource::Truth => "truth",
-            PoseSource::Estimator(m) => m.as_str(),
-        }
-    }
-}
 
 /// Everything fixed for a PBVS experiment, built from a scenario.
 #[derive(Debug, Clone)]
@@ -43,8 +25,14 @@ pub struct PbvsSetup {
     pub flange_from_camera: Pose,
     /// The target in the base frame.
     pub base_from_target: Pose,
-    /// The control law.
+    /// The section's control law (each run has its own, in `runs`).
     pub law: ControlLaw,
+    /// The section's IBVS depths.
+    pub depth: Depth,
+    /// The section's latency (frames).
+    pub latency_frames: usize,
+    /// The section's control input to the EKF.
+    pub control_input: bool,
     /// Its gain.
     pub gain: Gain,
     /// The joint-rate solve.
@@ -56,33 +44,38 @@ pub struct PbvsSetup {
     /// Desired images averaged (pixel by pixel) before the desired pose is estimated.
     pub desired_frames: usize,
     /// The runs, in order.
-    pub runs: Vec<PoseSource>,
+    pub runs: Vec<PbvsRun>,
 }
 
 /// Build the experiment from a scenario; errors name the field (a validated scenario
 /// has none).
 pub fn setup(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<PbvsSetup, ScenarioError> {
     let r = crate::scenario::pbvs::resolve(scenario, spec, file)?;
-    let mut runs: Vec<PoseSource> = scenario.estimators.iter().map(|&m| PoseSource::Estimator(m)).collect();
-    if spec.include_truth {
-        runs.insert(0, PoseSource::Truth);
-    }
     Ok(PbvsSetup {
         start: r.start,
         desired: r.desired,
         flange_from_camera: r.flange_from_camera,
         base_from_target: r.base_from_target,
         law: r.law,
+        depth: r.depth,
+        latency_frames: r.latency_frames,
+        control_input: r.control_input,
         gain: r.gain,
         solver: r.solver,
         tolerances: r.tolerances,
         max_steps: r.max_steps,
         desired_frames: r.desired_frames,
-        runs,
+        runs: r.runs,
     })
 }
 
 impl PbvsSetup {
+    /// A run of `source` with the section's law, depths, latency and control input,
+    /// named after the source.
+    pub fn run_of(&self, source: PoseSource) -> PbvsRun {
+        PbvsRun::named_after_source(source, self.law, self.depth, self.latency_frames, self.control_input)
+    }
+
     /// The true desired pose of the target in the camera frame.
     pub fn desired_camera_from_target(&self) -> Pose {
         (self.desired.base_from_flange() * self.flange_from_camera).inverse() * self.base_from_target
@@ -193,10 +186,11 @@ pub(super) fn start_run(
     scenario: &Scenario,
     setup: &PbvsSetup,
     index: usize,
-    source: PoseSource,
+    run: &PbvsRun,
     target: &[Point3<f64>],
     rng: &mut impl Rng,
 ) -> Result<(PbvsRunStart, Option<Box<dyn PoseEstimator>>), String> {
+    let source = run.source;
     let true_desired = setup.desired_camera_from_target();
     let mut scratch = Vec::with_capacity(target.len());
     let desired_observation = desired_image(scenario, setup.desired_frames, &true_desired, target, rng);
@@ -220,6 +214,7 @@ pub(super) fn start_run(
     let start = PbvsRunStart {
         index,
         source,
+        run: run.clone(),
         desired_observation,
         desired_camera_from_target,
         true_desired_camera_from_target: true_desired,
