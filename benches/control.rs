@@ -1,8 +1,10 @@
 //! Benchmarks of the robot kinematics and the control step: FK + Jacobian of the
-//! Catalyst-5T, the paper's PBVS law, and the damped-least-squares joint-rate solve.
+//! Catalyst-5T, the paper's PBVS law, IBVS on the cube's 8 points and 2½-D, and the
+//! damped-least-squares joint-rate solve.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
+use vservo::control::features::{normalised_point, Interaction, PointFeature};
 use vservo::control::{ControlLaw, Gain, JointRateSolver, ServoInputs};
 use vservo::geometry::Pose;
 use vservo::robot::catalyst5t;
@@ -33,6 +35,35 @@ fn bench(c: &mut Criterion) {
     c.bench_function("control/paper_law", |b| {
         b.iter(|| ControlLaw::Paper.compute(black_box(&inputs), &gain))
     });
+    // the image-based laws: the cube's 8 corners, current against desired, true depths
+    let cube = vservo::target::Target::cube(0.1).points3();
+    let features: Vec<PointFeature> = cube
+        .iter()
+        .enumerate()
+        .map(|(id, p)| {
+            let (pc, pd) = (inputs.camera_from_target * p, inputs.desired_camera_from_target * p);
+            PointFeature {
+                id,
+                current: normalised_point(&pc),
+                current_depth: pc.z,
+                desired: normalised_point(&pd),
+                desired_depth: pd.z,
+            }
+        })
+        .collect();
+    let with_features = ServoInputs {
+        features: &features,
+        ..inputs
+    };
+    for (name, law) in [
+        ("ibvs_8_points", ControlLaw::Ibvs(Interaction::Current)),
+        ("ibvs_mean_8_points", ControlLaw::Ibvs(Interaction::Mean)),
+        ("two_and_half_d", ControlLaw::TwoAndHalfD),
+    ] {
+        c.bench_function(&format!("control/{name}"), |b| {
+            b.iter(|| law.compute(black_box(&with_features), &gain))
+        });
+    }
     c.bench_function("control/dls_joint_rates", |b| {
         b.iter(|| solver.solve(&arm, black_box(&q), black_box(&twist)))
     });

@@ -1,7 +1,9 @@
 //! The closed PBVS loop: (a) one step of the loop built from the public pieces —
 //! projection of the 8 cube corners with 1 px noise, EPnP, the paper's law, forward
 //! kinematics + Jacobian + damped-least-squares solve + integration (target ≤ 10 µs);
-//! (b) a whole paper PBVS run recorded to an `.rrd` file (target ≤ 0.5 s).
+//! (b) one step of the loop itself (`sim::pbvs::Servo::step`) with the paper's law, IBVS
+//! and 2½-D on the Catalyst-5T (target ≤ 10 µs each); (c) a whole paper PBVS run recorded
+//! to an `.rrd` file (target ≤ 0.5 s).
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::Point3;
@@ -106,6 +108,37 @@ fn bench(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
+
+    // one step of the loop itself (sim::pbvs::Servo) on the arm, per law, 1 px noise,
+    // EPnP in the loop: projection, EPnP, the law (IBVS: features and their interaction
+    // matrices), the convergence test, DLS, integration
+    let mut noisy = scenario.clone();
+    noisy.noise.sigma = 1.0;
+    for (name, law) in [
+        ("paper", ControlLaw::Paper),
+        (
+            "ibvs",
+            ControlLaw::Ibvs(vservo::control::features::Interaction::Current),
+        ),
+        ("2.5d", ControlLaw::TwoAndHalfD),
+    ] {
+        let mut run = setup.run_of(vservo::sim::pbvs::PoseSource::Estimator(vservo::estimate::Method::Epnp));
+        run.law = law;
+        // steady state: one run stepped on and on (its buffers grown at the first steps;
+        // past convergence the loop goes on servoing about the goal, at the same cost)
+        let mut servo = pbvs::Servo::new(&noisy, &setup, 0, &run).expect("the desired image is read");
+        let mut k = 0;
+        for _ in 0..3 {
+            servo.step(k);
+            k += 1;
+        }
+        c.bench_function(&format!("pbvs/servo_step_{name}_epnp_1px"), |b| {
+            b.iter(|| {
+                k += 1;
+                black_box(servo.step(k))
+            })
+        });
+    }
 
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("paper_pbvs_epnp.rrd");

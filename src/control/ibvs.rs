@@ -68,8 +68,10 @@ pub fn camera_twist_per_unit_gain(inputs: &ServoInputs, interaction: Interaction
         if !(l.iter().all(|x| x.is_finite()) && e.iter().all(|x| x.is_finite())) {
             continue;
         }
-        a += l.transpose() * l;
-        b += l.transpose() * e;
+        // LᵀL and Lᵀe as two rank-one updates, one per row of L
+        let (r0, r1) = (l.row(0).transpose(), l.row(1).transpose());
+        a += r0 * r0.transpose() + r1 * r1.transpose();
+        b += r0 * e.x + r1 * e.y;
         e2 += e.norm_squared();
     }
     (-solve_normal_equations(&a, &b), e2.sqrt())
