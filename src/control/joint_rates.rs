@@ -79,6 +79,8 @@ pub struct JointRates {
     pub reaching_limit: Vec<usize>,
     /// `J_c·ċ`: the flange twist (base frame) the returned rates produce.
     pub achieved_twist_base: Vector6<f64>,
+    /// `J_c`, the controller Jacobian the solve used (at the configuration given).
+    pub controller_jacobian: Matrix6xX<f64>,
     /// `ẋ − J_c·ċ_free`, with `ċ_free` the damped least-squares rates with every joint
     /// free (before holding, saturation and the limit stop): the part of the commanded
     /// twist no joint rates can produce — for the 5-joint arm, its component outside the
@@ -268,6 +270,7 @@ impl JointRateSolver {
             reaching_limit,
             achieved_twist_base: Vector6::from_column_slice(achieved.as_slice()),
             least_squares_residual,
+            controller_jacobian: jc,
         })
     }
 }

@@ -77,13 +77,14 @@ pub fn source_color(source: PoseSource) -> [u8; 3] {
     }
 }
 
-/// Colours for runs that differ by more than their estimator (Okabe & Ito's palette).
+/// Colours for runs that differ by more than their estimator (Okabe & Ito's palette, a
+/// purple added).
 const RUN_PALETTE: [[u8; 3]; 7] = [
     [230, 159, 0],
     [86, 180, 233],
     [0, 158, 115],
     [204, 121, 167],
-    [0, 114, 178],
+    [148, 103, 189],
     [213, 94, 0],
     [120, 120, 120],
 ];
@@ -237,11 +238,9 @@ fn servo_laws_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::C
         Grid::new(images).with_grid_columns(columns).into(),
     ]);
     let mut plots: Vec<rerun::blueprint::ContainerLike> =
-        vec![
-            TimeSeriesView::new("Depth of the target Z (m): IBVS makes the camera retreat")
-                .with_origin("/plots/fig13_z")
-                .into(),
-        ];
+        vec![TimeSeriesView::new("Depth of the target Z (m): the camera's retreat")
+            .with_origin("/plots/fig13_z")
+            .into()];
     plots.extend(
         SERVO_VIEWS
             .iter()

@@ -344,11 +344,13 @@ impl RobotModel {
                         executed[j] = (a.c[j] - before[j]) / dt;
                     }
                 }
-                let limits = a.arm().limits();
-                let dh = limits.dh_angles(&executed);
-                let jc = a.arm().controller_jacobian(&limits.dh_angles(&before));
-                let achieved = &jc * DVector::from_column_slice(&executed);
-                let achieved = Vector6::from_column_slice(achieved.as_slice());
+                let dh = a.arm().limits().dh_angles(&executed);
+                let achieved = if rates.reaching_limit.is_empty() && clamped.is_empty() {
+                    rates.achieved_twist_base
+                } else {
+                    let a = &rates.controller_jacobian * DVector::from_column_slice(&executed);
+                    Vector6::from_column_slice(a.as_slice())
+                };
                 let possible = twist_base - rates.least_squares_residual;
                 Ok(MotionReport {
                     joint_rates: dh,
