@@ -314,6 +314,12 @@ pub fn compare(
     if methods.is_empty() {
         return Err(AppError::Input("--estimators: expected at least one estimator".into()));
     }
+    if scenario.pbvs.as_ref().is_some_and(|p| !p.runs.is_empty()) {
+        return Err(AppError::Input(format!(
+            "{}: pbvs.runs: `compare` makes one run per estimator, and this scenario lists its own runs; edit their `estimator`s instead",
+            scenario.name
+        )));
+    }
     scenario.estimators = methods.to_vec();
     scenario.name = format!("{}_compare", scenario.name);
     if let Some(p) = scenario.pbvs.as_mut() {

@@ -1418,3 +1418,67 @@ fn the_ekf_told_the_camera_motion_tracks_better_with_and_without_latency() {
     // without the input, latency makes the constant-velocity EKF lag more
     assert!(m("ekf-lag5").rms_estimation_error_deg > m("ekf").rms_estimation_error_deg);
 }
+
+#[test]
+fn ibvs_and_two_and_half_d_with_every_estimator_and_an_unusual_camera() {
+    // fx ≠ fy (10 µm × 12 µm pixels) and an off-centre principal point; noise-free
+    let mut v = paper_noise_free();
+    v["camera"] = json!({ "pixel_pitch": [1e-5, 1.2e-5], "principal_point": [600, 470] });
+    v["estimators"] = json!(["posit", "posit-centroid", "epnp", "epnp-gn", "ekf"]);
+    v["estimator_params"] = json!({ "ekf": { "r": 1.0 } });
+    v["pbvs"]["max_steps"] = json!(1000);
+    let mut runs = Vec::new();
+    for law in ["ibvs", "ibvs-mean", "2.5d"] {
+        for est in ["posit", "epnp", "epnp-gn", "ekf"] {
+            runs.push(json!({ "law": law, "estimator": est }));
+        }
+    }
+    v["pbvs"]["runs"] = json!(runs);
+    let (_, runs) = simulate(&parse(&v));
+    assert_eq!(runs.len(), 12);
+    for run in &runs {
+        let name = run.name();
+        assert_eq!(run.end.stop, StopReason::Converged, "{name}");
+        let (t, r) = run.last().true_error;
+        assert!(t <= 1e-3 && r <= 0.1f64.to_radians(), "{name}: {t} m {r} rad");
+    }
+    // the names come from the law and the estimator
+    assert_eq!(runs[0].name(), "ibvs-posit");
+    assert_eq!(runs[11].name(), "2.5d-ekf");
+    // `compare` makes one run per estimator: a scenario with its own runs is refused
+    let mut s = parse(&v);
+    let e = vservo::app::compare(
+        &mut s,
+        &[vservo::estimate::Method::Epnp],
+        &Sink::Save("/nonexistent/x.rrd".into()),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("pbvs.runs"), "{e}");
+}
+
+#[test]
+fn ibvs_takes_its_depths_from_the_estimate_or_the_truth() {
+    let first_twists = |sigma: f64| {
+        let mut v = scenario_value("paper_pbvs_epnp.json");
+        v["noise"] = json!({ "sigma": sigma });
+        // above the estimates' scatter at 1 px
+        v["pbvs"]["tolerances"] = json!({ "translation_m": 0.002, "rotation_deg": 0.3 });
+        v["pbvs"]["runs"] = json!([
+            { "name": "estimated", "law": "ibvs", "depth": "estimated" },
+            { "name": "true", "law": "ibvs", "depth": "true" }
+        ]);
+        let (_, runs) = simulate(&parse(&v));
+        for r in &runs {
+            assert_eq!(r.end.stop, StopReason::Converged, "{sigma} px {}", r.name());
+        }
+        let twist = |r: &Run| r.steps[0].control.as_ref().unwrap().flange_twist_base;
+        (twist(&runs[0]), twist(&runs[1]))
+    };
+    // noise-free EPnP recovers the pose: the estimated depths are the true ones
+    let (a, b) = first_twists(0.0);
+    assert!((a - b).norm() < 1e-9 * a.norm(), "{a} vs {b}");
+    // with noise they differ, a little
+    let (a, b) = first_twists(1.0);
+    let d = (a - b).norm() / a.norm();
+    assert!(d > 1e-5 && d < 0.05, "relative difference {d}");
+}
