@@ -199,11 +199,16 @@ impl JointRateSolver {
         let mut least_squares_residual = None;
         loop {
             let cols: Vec<usize> = (0..n).filter(|&j| free[j]).collect();
-            let sub = Matrix6xX::from_fn(cols.len(), |r, k| jc[(r, cols[k])]);
-            let x = damped_least_squares(&sub, twist_base, self.damping)?;
-            rates.fill(0.0);
-            for (k, &j) in cols.iter().enumerate() {
-                rates[j] = x[k];
+            if cols.len() == n {
+                // every joint free (the usual case): no copy of the Jacobian
+                rates = damped_least_squares(&jc, twist_base, self.damping)?;
+            } else {
+                let sub = Matrix6xX::from_fn(cols.len(), |r, k| jc[(r, cols[k])]);
+                let x = damped_least_squares(&sub, twist_base, self.damping)?;
+                rates.fill(0.0);
+                for (k, &j) in cols.iter().enumerate() {
+                    rates[j] = x[k];
+                }
             }
             // the first pass has every joint free: its residual is the arm's own
             if least_squares_residual.is_none() {
