@@ -233,6 +233,8 @@ mod tests {
     /// 45°, 60°) by hand in Python's `math`, 15 decimals; and the elementary rotations,
     /// which say which axis each angle turns about (roll about the optical axis z).
     #[test]
+    // the typed values are the point: 0.7071… is −sin 45°, not a constant to name
+    #[allow(clippy::approx_constant)]
     fn eq1_matrix_at_given_angles_matches_values_computed_independently() {
         let r = rotation_from_rpy(30f64.to_radians(), 45f64.to_radians(), 60f64.to_radians());
         #[rustfmt::skip]

@@ -89,25 +89,26 @@ fn truth_series_is_the_scenario_path() {
     let out = dir.path().join("p.rrd");
     run_scenario(&scenario, &Sink::Save(out.clone())).unwrap();
     let summary = read_recording(&out).unwrap();
-    let tau = std::f64::consts::TAU;
-    let expected: [(&str, Box<dyn Fn(f64) -> f64>); 6] = [
-        ("/plots/fig05_x/truth", Box::new(|t| 0.08 * (tau * t / 10.0).sin())),
+    use std::f64::consts::TAU;
+    type Component = (&'static str, Box<dyn Fn(f64) -> f64>);
+    let expected: [Component; 6] = [
+        ("/plots/fig05_x/truth", Box::new(|t| 0.08 * (TAU * t / 10.0).sin())),
         (
             "/plots/fig06_y/truth",
-            Box::new(|t| 0.06 * (tau * t / 8.0 + 90f64.to_radians()).sin()),
+            Box::new(|t| 0.06 * (TAU * t / 8.0 + 90f64.to_radians()).sin()),
         ),
         (
             "/plots/fig07_z/truth",
-            Box::new(|t| 0.6 + 0.15 * (tau * t / 12.0).sin()),
+            Box::new(|t| 0.6 + 0.15 * (TAU * t / 12.0).sin()),
         ),
-        ("/plots/fig08_roll/truth", Box::new(|t| 30.0 * (tau * t / 10.0).sin())),
+        ("/plots/fig08_roll/truth", Box::new(|t| 30.0 * (TAU * t / 10.0).sin())),
         (
             "/plots/fig09_pitch/truth",
-            Box::new(|t| 20.0 * (tau * t / 7.0 + 45f64.to_radians()).sin()),
+            Box::new(|t| 20.0 * (TAU * t / 7.0 + 45f64.to_radians()).sin()),
         ),
         (
             "/plots/fig10_yaw/truth",
-            Box::new(|t| 25.0 * (tau * t / 9.0 + 30f64.to_radians()).sin()),
+            Box::new(|t| 25.0 * (TAU * t / 9.0 + 30f64.to_radians()).sin()),
         ),
     ];
     for (entity, f) in &expected {
