@@ -2,11 +2,13 @@
 //!
 //! [`pose_estimation`] is the paper's first experiment (Figures 5–10): the camera
 //! follows a path relative to the target and every estimator sees the same frames.
-//! [`metrics`] turns the steps into the summary tables.
+//! [`metrics`] turns the steps into the summary tables; [`sweep`] repeats either
+//! experiment over a grid of estimators, laws, noise and random starts.
 
 pub mod metrics;
 pub mod pbvs;
 pub mod pose_estimation;
+pub mod sweep;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

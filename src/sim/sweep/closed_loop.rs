@@ -1,0 +1,472 @@
+//! One closed-loop trial of a sweep, and the summary of a cell of them.
+//!
+//! A trial is one run of the PBVS loop ([`crate::sim::pbvs::run`]) of the base scenario
+//! with the trial's seed, the cell's noise, outliers, estimator and law, from random start
+//! `k` and with the sweep's step limit: exactly the run `vservo run` makes of
+//! [`super::Sweep::trial_scenario`] (a test checks it). An observer keeps a handful of
+//! running values (the last true error, sums of squared estimation errors, extrema),
+//! nothing per step.
+//!
+//! Random start `k` is drawn the way a scenario's `"start": {"random_spread_deg": s}` is:
+//! each joint uniform within ±s degrees of the desired configuration, redrawn until the
+//! configuration is within the joint limits and the whole target is in view 20 px from
+//! the image border (at most 10 000 draws), from a stream of its own keyed by `k`, so
+//! every cell sees the same starts.
+
+use super::stats::{IntCounts, LogSketch};
+use super::{csv_number, csv_text, stream_seed, CellKey, ClosedLoopGrid, Stream, Sweep, TrialRow};
+use crate::camera::Camera;
+use crate::geometry::{pose_distance, Pose};
+use crate::robot::{ArmRobot, RobotModel};
+use crate::scenario::{ConfigurationSpec, Scenario};
+use crate::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep, PoseSource, StopReason};
+use crate::sim::rng_from_seed;
+use nalgebra::Point3;
+use rand::Rng;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The columns of a closed-loop sweep's `trials.csv`.
+pub const CSV_HEADER: &[&str] = &[
+    "estimator",
+    "law",
+    "noise_px",
+    "outlier_fraction",
+    "start",
+    "seed",
+    "converged",
+    "stop",
+    "steps",
+    "final_flange_error_mm",
+    "final_flange_error_deg",
+    "rms_estimation_error_mm",
+    "rms_estimation_error_deg",
+    "max_feature_excursion_px",
+    "min_joint_margin_deg",
+];
+
+/// How far inside the image border (px) a random start must see the whole target.
+pub const START_MARGIN_PX: f64 = 20.0;
+
+/// The most draws for one random start.
+pub const START_DRAWS: usize = 10_000;
+
+/// The stop reason of a trial whose desired image the estimator could not read.
+pub const DESIRED_IMAGE_FAILED: &str = "desired-estimation-failed";
+
+/// What one closed-loop trial measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoopTrial {
+    /// True when the control error came within tolerance.
+    pub converged: bool,
+    /// Why it stopped: `converged`, `max-steps`, `features-lost`, `estimation-failed`,
+    /// `robot-failed` or [`DESIRED_IMAGE_FAILED`].
+    pub stop: &'static str,
+    /// Steps simulated.
+    pub steps: usize,
+    /// True distance (mm) and angle (degrees) of the flange from its desired pose at the
+    /// last step.
+    pub final_flange_error: (f64, f64),
+    /// RMS over the steps with an estimate of the distance (mm) and angle (degrees) of the
+    /// estimate from the true pose; zero with the truth in the loop, `None` when no step
+    /// had an estimate.
+    pub rms_estimation_error: Option<(f64, f64)>,
+    /// The largest distance (px) of a feature's true image from the principal point over
+    /// the run, for the features in view: how far the features strayed towards the border.
+    pub max_feature_excursion_px: Option<f64>,
+    /// The smallest distance (degrees) of a joint from its nearest position limit, in the
+    /// controller's angles, over the run; `None` for the free flyer.
+    pub min_joint_margin_deg: Option<f64>,
+}
+
+impl ClosedLoopTrial {
+    /// The trial's line of `trials.csv` (columns [`CSV_HEADER`]).
+    pub fn csv_line(&self, cell: &CellKey, row: &TrialRow) -> String {
+        let cells = [
+            csv_text(cell.source.name()),
+            csv_text(cell.law.as_deref().unwrap_or("")),
+            csv_number(Some(cell.noise_px)),
+            csv_number(Some(cell.outlier_fraction)),
+            row.replicate.to_string(),
+            row.seed.to_string(),
+            self.converged.to_string(),
+            self.stop.to_string(),
+            self.steps.to_string(),
+            csv_number(Some(self.final_flange_error.0)),
+            csv_number(Some(self.final_flange_error.1)),
+            csv_number(self.rms_estimation_error.map(|e| e.0)),
+            csv_number(self.rms_estimation_error.map(|e| e.1)),
+            csv_number(self.max_feature_excursion_px),
+            csv_number(self.min_joint_margin_deg),
+        ];
+        cells.join(",")
+    }
+}
+
+/// The name of a stop reason in `trials.csv` and `summary.json` (kebab case, as the
+/// metrics' JSON spells it).
+pub fn stop_name(stop: &StopReason) -> &'static str {
+    match stop {
+        StopReason::Converged => "converged",
+        StopReason::MaxSteps => "max-steps",
+        StopReason::FeaturesLost { .. } => "features-lost",
+        StopReason::EstimationFailed { .. } => "estimation-failed",
+        StopReason::RobotFailed { .. } => "robot-failed",
+    }
+}
+
+/// True when every target point is in front of the camera and its image lies at least
+/// `margin_px` inside the border.
+fn target_in_view(camera: &Camera, camera_from_target: &Pose, target: &[Point3<f64>], margin_px: f64) -> bool {
+    let k = camera.intrinsics();
+    let [w, h] = camera.size();
+    target.iter().all(|p| {
+        let pc = camera_from_target * p;
+        if !(pc.z > crate::camera::MIN_DEPTH) {
+            return false;
+        }
+        let px = k.project(&pc);
+        px.x >= margin_px && px.x < w - margin_px && px.y >= margin_px && px.y < h - margin_px
+    })
+}
+
+/// Random start `k` of a sweep: DH joint angles in degrees (see the module header).
+pub fn draw_start(sweep: &Sweep, grid: &ClosedLoopGrid, k: usize) -> Result<Vec<f64>, String> {
+    let setup = &grid.laws[0].1;
+    let RobotModel::Arm(desired) = &setup.desired else {
+        return Err("random starts are for arms".into());
+    };
+    let arm = desired.arm();
+    let desired_deg: Vec<f64> = desired.q().iter().map(|q| q.to_degrees()).collect();
+    let target = sweep.base.target().points3();
+    let spread = grid.spread_deg;
+    let mut rng = rng_from_seed(stream_seed(sweep.seed, Stream::Start, k as u64));
+    for _ in 0..START_DRAWS {
+        let q_deg: Vec<f64> = desired_deg
+            .iter()
+            .map(|q| q + rng.random_range(-spread..=spread))
+            .collect();
+        let q: Vec<f64> = q_deg.iter().map(|d| d.to_radians()).collect();
+        if !arm.limits().within_limits(&q, 0.0) {
+            continue;
+        }
+        let camera_from_target =
+            (arm.base_from_flange(&q) * setup.flange_from_camera).inverse() * setup.base_from_target;
+        if target_in_view(&sweep.base.camera, &camera_from_target, &target, START_MARGIN_PX) {
+            return Ok(q_deg);
+        }
+    }
+    Err(format!(
+        "start {k}: no configuration within ±{spread}° per joint keeps the joints within limits and the target in view ({START_DRAWS} draws)"
+    ))
+}
+
+/// The scenario of a closed-loop trial (see [`Sweep::trial_scenario`]).
+pub fn trial_scenario(sweep: &Sweep, cell: &CellKey, start_q_deg: Vec<f64>, seed: u64, max_steps: usize) -> Scenario {
+    let mut s = sweep.base.clone();
+    s.name = format!("{}_trial", sweep.spec.name);
+    s.seed = seed;
+    s.noise.sigma = cell.noise_px;
+    s.noise.outlier_fraction = cell.outlier_fraction;
+    if let Some(p) = s.pbvs.as_mut() {
+        p.law = cell.law.clone().unwrap_or_default();
+        p.start = ConfigurationSpec {
+            q_deg: Some(start_q_deg),
+            flange: None,
+            random_spread_deg: None,
+        };
+        p.max_steps = max_steps;
+        match cell.source {
+            PoseSource::Truth => p.include_truth = true,
+            PoseSource::Estimator(m) => {
+                p.include_truth = false;
+                s.estimators = vec![m];
+            }
+        }
+    }
+    if cell.source == PoseSource::Truth {
+        // the truth run comes first; one estimator keeps the scenario valid
+        s.estimators.truncate(1);
+    }
+    s
+}
+
+/// Keeps what a trial reports, step by step, without storing steps.
+struct TrialObserver<'a> {
+    camera: &'a Camera,
+    target: &'a [Point3<f64>],
+    lower: &'a [f64],
+    upper: &'a [f64],
+    truth: bool,
+    steps: usize,
+    final_error: (f64, f64),
+    estimation_sum_sq: (f64, f64),
+    estimates: usize,
+    excursion: Option<f64>,
+    margin: Option<f64>,
+    stop: Option<&'static str>,
+}
+
+impl PbvsObserver for TrialObserver<'_> {
+    fn run_start(&mut self, _run: &PbvsRunStart) -> Result<(), String> {
+        Ok(())
+    }
+
+    fn step(&mut self, _run: &PbvsRunStart, s: &PbvsStep) -> Result<(), String> {
+        self.steps = s.step + 1;
+        self.final_error = (s.true_error.0 * 1e3, s.true_error.1.to_degrees());
+        if let Some(e) = &s.estimate {
+            let (dt, dr) = pose_distance(&e.camera_from_target, &s.camera_from_target);
+            self.estimation_sum_sq.0 += (dt * 1e3).powi(2);
+            self.estimation_sum_sq.1 += dr.to_degrees().powi(2);
+            self.estimates += 1;
+        }
+        let k = self.camera.intrinsics();
+        for &id in &s.observation.ids {
+            let pc = s.camera_from_target * self.target[id];
+            if pc.z > 0.0 {
+                let px = k.project(&pc);
+                let r = (px.x - k.cx).hypot(px.y - k.cy);
+                self.excursion = Some(self.excursion.map_or(r, |e: f64| e.max(r)));
+            }
+        }
+        for (j, c) in s.controller_q.iter().enumerate() {
+            if let (Some(lo), Some(hi)) = (self.lower.get(j), self.upper.get(j)) {
+                let m = (c - lo).min(hi - c).to_degrees();
+                self.margin = Some(self.margin.map_or(m, |x: f64| x.min(m)));
+            }
+        }
+        Ok(())
+    }
+
+    fn run_end(&mut self, _run: &PbvsRunStart, end: &PbvsRunEnd) -> Result<(), String> {
+        self.stop = Some(stop_name(&end.stop));
+        Ok(())
+    }
+}
+
+/// Run one closed-loop trial: cell `cell`, random start `start`, scenario seed `seed`.
+pub fn run_trial(
+    sweep: &Sweep,
+    grid: &ClosedLoopGrid,
+    cell: usize,
+    start: usize,
+    seed: u64,
+) -> Result<ClosedLoopTrial, String> {
+    let key = &sweep.cells[cell];
+    let law = grid
+        .laws
+        .iter()
+        .find(|(name, _)| Some(name) == key.law.as_ref())
+        .map(|(_, s)| s)
+        .ok_or("internal error: a cell's law is not in the grid")?;
+    let q_deg = draw_start(sweep, grid, start)?;
+    let q: Vec<f64> = q_deg.iter().map(|d| d.to_radians()).collect();
+    let RobotModel::Arm(desired) = &law.desired else {
+        return Err("random starts are for arms".into());
+    };
+    let arm = desired.arm().clone();
+    let (lower, upper) = (arm.limits().lower().to_vec(), arm.limits().upper().to_vec());
+    let mut setup = law.clone();
+    setup.start = RobotModel::Arm(ArmRobot::new(arm, &q).map_err(|e| format!("start {start}: {e}"))?);
+    setup.runs = vec![key.source];
+    setup.max_steps = grid.max_steps;
+    let mut scenario = sweep.base.clone();
+    scenario.seed = seed;
+    scenario.noise.sigma = key.noise_px;
+    scenario.noise.outlier_fraction = key.outlier_fraction;
+    if let PoseSource::Estimator(m) = key.source {
+        scenario.estimators = vec![m];
+    }
+    let target = scenario.target().points3();
+    let mut observer = TrialObserver {
+        camera: &scenario.camera,
+        target: &target,
+        lower: &lower,
+        upper: &upper,
+        truth: key.source == PoseSource::Truth,
+        steps: 0,
+        final_error: (0.0, 0.0),
+        estimation_sum_sq: (0.0, 0.0),
+        estimates: 0,
+        excursion: None,
+        margin: None,
+        stop: None,
+    };
+    match pbvs::run(&scenario, &setup, &mut observer) {
+        Ok(_) => {}
+        Err(_) if observer.stop.is_none() && observer.steps == 0 => {
+            // the estimator could not read the desired image: the run never started
+            let (dt, dr) = pose_distance(&setup.start.base_from_flange(), &setup.desired.base_from_flange());
+            return Ok(ClosedLoopTrial {
+                converged: false,
+                stop: DESIRED_IMAGE_FAILED,
+                steps: 0,
+                final_flange_error: (dt * 1e3, dr.to_degrees()),
+                rms_estimation_error: None,
+                max_feature_excursion_px: None,
+                min_joint_margin_deg: None,
+            });
+        }
+        Err(e) => return Err(e),
+    }
+    let o = observer;
+    let stop = o.stop.ok_or("internal error: the run did not end")?;
+    let rms_estimation_error = if o.truth {
+        Some((0.0, 0.0))
+    } else if o.estimates > 0 {
+        let n = o.estimates as f64;
+        Some(((o.estimation_sum_sq.0 / n).sqrt(), (o.estimation_sum_sq.1 / n).sqrt()))
+    } else {
+        None
+    };
+    Ok(ClosedLoopTrial {
+        converged: stop == "converged",
+        stop,
+        steps: o.steps,
+        final_flange_error: o.final_error,
+        rms_estimation_error,
+        max_feature_excursion_px: o.excursion,
+        min_joint_margin_deg: o.margin,
+    })
+}
+
+/// A fixed histogram of the final flange error: bins of a quarter of the translation
+/// tolerance up to five times it, and one more for everything beyond.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ErrorHistogram {
+    /// The width of a bin (mm); bin `i` holds errors in `[i·w, (i+1)·w)`.
+    pub bin_mm: f64,
+    /// Trials per bin; the last bin holds every error of `(counts.len() − 1)·w` or more.
+    pub counts: Vec<u64>,
+}
+
+/// Bins of the final-error histogram below its overflow bin.
+pub const HISTOGRAM_BINS: usize = 20;
+
+impl ErrorHistogram {
+    fn new(tolerance_mm: f64) -> Self {
+        ErrorHistogram {
+            bin_mm: tolerance_mm / 4.0,
+            counts: vec![0; HISTOGRAM_BINS + 1],
+        }
+    }
+
+    fn add(&mut self, error_mm: f64) {
+        let i = (error_mm / self.bin_mm).floor();
+        let i = if i.is_finite() && i >= 0.0 {
+            (i as usize).min(HISTOGRAM_BINS)
+        } else {
+            HISTOGRAM_BINS
+        };
+        self.counts[i] += 1;
+    }
+}
+
+/// The summary of one closed-loop cell in `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClosedLoopCell {
+    /// The cell.
+    #[serde(flatten)]
+    pub key: CellKey,
+    /// Trials in the cell.
+    pub trials: u64,
+    /// Trials that converged.
+    pub converged: u64,
+    /// `converged / trials`.
+    pub success_rate: f64,
+    /// Median steps to converge, over the converged trials (`null` when none did).
+    pub steps_median: Option<u64>,
+    /// 95th percentile of the steps to converge, over the converged trials.
+    pub steps_p95: Option<u64>,
+    /// Median final true flange error over all trials (mm).
+    pub final_flange_error_mm_median: Option<f64>,
+    /// Its 95th percentile (mm).
+    pub final_flange_error_mm_p95: Option<f64>,
+    /// Median final true flange angle error over all trials (degrees).
+    pub final_flange_error_deg_median: Option<f64>,
+    /// Its 95th percentile (degrees).
+    pub final_flange_error_deg_p95: Option<f64>,
+    /// Median over the trials of their RMS estimation error (mm).
+    pub rms_estimation_error_mm_median: Option<f64>,
+    /// Median over the trials of their RMS estimation error (degrees).
+    pub rms_estimation_error_deg_median: Option<f64>,
+    /// Trials per stop reason.
+    pub stops: BTreeMap<&'static str, u64>,
+    /// The distribution of the final true flange error.
+    pub final_error_histogram: ErrorHistogram,
+}
+
+/// Folds a cell's trials, in trial order, into its summary.
+#[derive(Debug, Clone)]
+pub struct CellAccumulator {
+    trials: u64,
+    converged: u64,
+    steps: IntCounts,
+    final_mm: LogSketch,
+    final_deg: LogSketch,
+    estimation_mm: LogSketch,
+    estimation_deg: LogSketch,
+    stops: BTreeMap<&'static str, u64>,
+    histogram: ErrorHistogram,
+}
+
+impl CellAccumulator {
+    /// For a cell of `grid` (its law's tolerance sets the histogram's bins).
+    pub fn new(grid: &ClosedLoopGrid, cell: &CellKey) -> Self {
+        let tolerance_mm = grid
+            .laws
+            .iter()
+            .find(|(name, _)| Some(name) == cell.law.as_ref())
+            .map(|(_, s)| s.tolerances.translation_m * 1e3)
+            .unwrap_or(1.0);
+        CellAccumulator {
+            trials: 0,
+            converged: 0,
+            steps: IntCounts::default(),
+            final_mm: LogSketch::default(),
+            final_deg: LogSketch::default(),
+            estimation_mm: LogSketch::default(),
+            estimation_deg: LogSketch::default(),
+            stops: BTreeMap::new(),
+            histogram: ErrorHistogram::new(tolerance_mm),
+        }
+    }
+
+    /// Add one trial.
+    pub fn add(&mut self, t: &ClosedLoopTrial) {
+        self.trials += 1;
+        if t.converged {
+            self.converged += 1;
+            self.steps.add(t.steps as u64);
+        }
+        self.final_mm.add(t.final_flange_error.0);
+        self.final_deg.add(t.final_flange_error.1);
+        if let Some((mm, deg)) = t.rms_estimation_error {
+            self.estimation_mm.add(mm);
+            self.estimation_deg.add(deg);
+        }
+        *self.stops.entry(t.stop).or_insert(0) += 1;
+        self.histogram.add(t.final_flange_error.0);
+    }
+
+    /// The summary.
+    pub fn finish(&self, key: &CellKey) -> ClosedLoopCell {
+        ClosedLoopCell {
+            key: key.clone(),
+            trials: self.trials,
+            converged: self.converged,
+            success_rate: self.converged as f64 / self.trials.max(1) as f64,
+            steps_median: self.steps.quantile(0.5),
+            steps_p95: self.steps.quantile(0.95),
+            final_flange_error_mm_median: self.final_mm.quantile(0.5),
+            final_flange_error_mm_p95: self.final_mm.quantile(0.95),
+            final_flange_error_deg_median: self.final_deg.quantile(0.5),
+            final_flange_error_deg_p95: self.final_deg.quantile(0.95),
+            rms_estimation_error_mm_median: self.estimation_mm.quantile(0.5),
+            rms_estimation_error_deg_median: self.estimation_deg.quantile(0.5),
+            stops: self.stops.clone(),
+            final_error_histogram: self.histogram.clone(),
+        }
+    }
+}

@@ -1,0 +1,209 @@
+//! Summary statistics that need memory bounded whatever the number of trials: exact
+//! counts of integers (steps) and a log-binned sketch of non-negative reals (errors), both
+//! answering nearest-rank quantiles.
+//!
+//! A quantile `p` is nearest-rank: the smallest value `x` such that at least `⌈p·n⌉` of the
+//! `n` values are ≤ `x` (so the median of an even count is the lower middle value). For
+//! integers it is exact. For reals the sketch keeps counts in bins of equal width in
+//! log10 (1000 per decade) and answers the geometric centre of the bin that holds the
+//! nearest-rank value, clamped to the smallest and largest value seen: within
+//! [`LogSketch::RELATIVE_ERROR`] (0.12 %) of the exact answer. Values below
+//! [`LogSketch::SMALLEST`] count as that value.
+
+use std::collections::BTreeMap;
+
+/// The rank (1-based) of quantile `p` in `n` values, nearest-rank.
+fn nearest_rank(p: f64, n: u64) -> u64 {
+    ((p.clamp(0.0, 1.0) * n as f64).ceil() as u64).clamp(1, n)
+}
+
+/// Exact counts of non-negative integers; memory grows with the number of distinct values.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IntCounts {
+    counts: BTreeMap<u64, u64>,
+    n: u64,
+}
+
+impl IntCounts {
+    /// Count one value.
+    pub fn add(&mut self, value: u64) {
+        *self.counts.entry(value).or_insert(0) += 1;
+        self.n += 1;
+    }
+
+    /// The number of values counted.
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    /// True when nothing was counted.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The nearest-rank quantile `p` (0 to 1), `None` when empty.
+    pub fn quantile(&self, p: f64) -> Option<u64> {
+        if self.n == 0 {
+            return None;
+        }
+        let rank = nearest_rank(p, self.n);
+        let mut seen = 0;
+        for (&value, &count) in &self.counts {
+            seen += count;
+            if seen >= rank {
+                return Some(value);
+            }
+        }
+        self.counts.keys().next_back().copied()
+    }
+}
+
+/// A log-binned sketch of non-negative reals (see the module header).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogSketch {
+    /// Counts per bin `⌊log10(x)·BINS_PER_DECADE⌋`.
+    bins: BTreeMap<i32, u64>,
+    /// Values counted as exactly zero.
+    zeros: u64,
+    n: u64,
+    min: f64,
+    max: f64,
+}
+
+impl Default for LogSketch {
+    fn default() -> Self {
+        LogSketch {
+            bins: BTreeMap::new(),
+            zeros: 0,
+            n: 0,
+            min: f64::INFINITY,
+            max: 0.0,
+        }
+    }
+}
+
+impl LogSketch {
+    /// Bins per factor of ten.
+    pub const BINS_PER_DECADE: f64 = 1000.0;
+    /// The largest relative error of a quantile: half a bin, 10^(1/2000) − 1.
+    pub const RELATIVE_ERROR: f64 = 1.2e-3;
+    /// Smaller positive values count as this one (keeps the number of bins bounded).
+    pub const SMALLEST: f64 = 1e-12;
+    /// Larger values count as this one.
+    pub const LARGEST: f64 = 1e12;
+
+    /// Count one value; negative, infinite and NaN values are not counted (the callers
+    /// pass distances, which are never negative).
+    pub fn add(&mut self, value: f64) {
+        if !(value >= 0.0) || !value.is_finite() {
+            return;
+        }
+        self.n += 1;
+        self.min = self.min.min(value);
+        self.max = self.max.max(value);
+        if value == 0.0 {
+            self.zeros += 1;
+            return;
+        }
+        let v = value.clamp(Self::SMALLEST, Self::LARGEST);
+        let bin = (v.log10() * Self::BINS_PER_DECADE).floor() as i32;
+        *self.bins.entry(bin).or_insert(0) += 1;
+    }
+
+    /// The number of values counted.
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    /// True when nothing was counted.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The nearest-rank quantile `p` (0 to 1), within [`Self::RELATIVE_ERROR`]; `None`
+    /// when empty.
+    pub fn quantile(&self, p: f64) -> Option<f64> {
+        if self.n == 0 {
+            return None;
+        }
+        let rank = nearest_rank(p, self.n);
+        if rank <= self.zeros {
+            return Some(0.0);
+        }
+        let mut seen = self.zeros;
+        for (&bin, &count) in &self.bins {
+            seen += count;
+            if seen >= rank {
+                let centre = 10f64.powf((bin as f64 + 0.5) / Self::BINS_PER_DECADE);
+                return Some(centre.clamp(self.min, self.max));
+            }
+        }
+        Some(self.max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn exact(values: &[f64], p: f64) -> f64 {
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[(nearest_rank(p, v.len() as u64) - 1) as usize]
+    }
+
+    #[test]
+    fn integer_quantiles_are_exact_nearest_rank() {
+        let mut c = IntCounts::default();
+        assert_eq!(c.quantile(0.5), None);
+        for v in [5, 1, 3, 3, 9, 7] {
+            c.add(v);
+        }
+        // sorted 1 3 3 5 7 9: rank ⌈0.5·6⌉ = 3 → 3; ⌈0.95·6⌉ = 6 → 9
+        assert_eq!(c.quantile(0.5), Some(3));
+        assert_eq!(c.quantile(0.95), Some(9));
+        assert_eq!(c.quantile(0.0), Some(1));
+        assert_eq!(c.len(), 6);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let values: Vec<u64> = (0..1001).map(|_| rng.random_range(20..300)).collect();
+        let mut c = IntCounts::default();
+        values.iter().for_each(|&v| c.add(v));
+        let as_f: Vec<f64> = values.iter().map(|&v| v as f64).collect();
+        for p in [0.1, 0.5, 0.95, 1.0] {
+            assert_eq!(c.quantile(p).unwrap() as f64, exact(&as_f, p));
+        }
+    }
+
+    #[test]
+    fn sketch_quantiles_are_within_the_stated_error() {
+        // log-normal errors over several decades, with zeros mixed in
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut values: Vec<f64> = (0..20_000).map(|_| 10f64.powf(rng.random_range(-4.0..3.0))).collect();
+        values.extend(std::iter::repeat_n(0.0, 500));
+        let mut s = LogSketch::default();
+        values.iter().for_each(|&v| s.add(v));
+        let mut worst: f64 = 0.0;
+        for i in 0..=100 {
+            let p = i as f64 / 100.0;
+            let (a, e) = (s.quantile(p).unwrap(), exact(&values, p));
+            if e == 0.0 {
+                assert_eq!(a, 0.0, "p = {p}");
+            } else {
+                worst = worst.max((a / e - 1.0).abs());
+            }
+        }
+        // measured: 1.15e-3 (half a bin); the bound is the bin's half width
+        assert!(worst <= LogSketch::RELATIVE_ERROR, "{worst}");
+        assert!(worst > 1e-5, "a sketch this exact is not binning: {worst}");
+        // a single value comes back exactly (clamped to the range seen)
+        let mut one = LogSketch::default();
+        one.add(0.123456);
+        assert_eq!(one.quantile(0.5), Some(0.123456));
+        // NaN and negative values are not counted
+        one.add(f64::NAN);
+        one.add(-1.0);
+        assert_eq!(one.len(), 1);
+        assert_eq!(LogSketch::default().quantile(0.5), None);
+    }
+}

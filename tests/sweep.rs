@@ -1,0 +1,544 @@
+//! Monte-Carlo sweeps end to end: the Cramér–Rao bound against the empirical error of the
+//! maximum-likelihood estimate, the noise-free closed loop converging in every trial,
+//! results that do not depend on the number of threads, a trial equal to the run of its
+//! own scenario, and (with the `record` feature) the files `vservo sweep` writes and its
+//! one-line errors.
+
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use vservo::scenario::Scenario;
+use vservo::sim::metrics::PbvsAccumulator;
+use vservo::sim::pbvs::{self, PoseSource};
+use vservo::sim::sweep::{self, CellSummary, Sweep, SweepSpec, TrialOutcome, TrialRow};
+
+fn scenarios() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios")
+}
+
+/// A sweep from JSON, its `base` relative to `scenarios/`.
+fn sweep(v: &Value) -> Sweep {
+    let spec = SweepSpec::from_json(&v.to_string(), "<test>").unwrap_or_else(|e| panic!("{e}"));
+    Sweep::from_spec(spec, "<test>", &scenarios()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn sweep_err(v: &Value) -> vservo::scenario::ScenarioError {
+    let spec = match SweepSpec::from_json(&v.to_string(), "bad.json") {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    match Sweep::from_spec(spec, "bad.json", &scenarios()) {
+        Ok(_) => panic!("expected an error for {v}"),
+        Err(e) => e,
+    }
+}
+
+/// Run a sweep, keeping every row.
+fn run(s: &Sweep, threads: Option<usize>) -> (Vec<TrialRow>, sweep::SweepSummary) {
+    let mut rows = Vec::new();
+    let summary = sweep::run(
+        s,
+        threads,
+        &mut |r| {
+            rows.push(r.clone());
+            Ok(())
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    (rows, summary)
+}
+
+fn closed_loop(estimators: &[&str], noise: &[f64], outliers: &[f64], starts: usize) -> Value {
+    json!({
+        "name": "t", "base": "paper_pbvs_epnp.json",
+        "estimators": estimators, "noise_px": noise, "outlier_fraction": outliers,
+        "starts": {"random_spread_deg": 30, "count": starts}, "max_steps": 300, "seed": 4
+    })
+}
+
+fn pose_sweep(estimators: &[&str], noise: &[f64], poses: Value) -> Value {
+    json!({
+        "name": "t", "base": "paper_pose_estimation.json", "experiment": "pose_estimation",
+        "estimators": estimators, "noise_px": noise, "poses": poses, "seed": 9
+    })
+}
+
+fn pose_cells(summary: &sweep::SweepSummary) -> Vec<&sweep::pose::PoseCell> {
+    summary
+        .cells
+        .iter()
+        .map(|c| match c {
+            CellSummary::Pose(p) => p,
+            CellSummary::ClosedLoop(_) => panic!("a closed-loop cell in a pose sweep"),
+        })
+        .collect()
+}
+
+// ---------------------------------------------------------------- the bound
+
+#[test]
+fn the_bound_is_reached_by_the_maximum_likelihood_estimate() {
+    // epnp-gn minimises the reprojection error: the ML estimate under Gaussian noise.
+    // 4000 trials at 1 px: the sampling error of an RMS is ≈ 1/√(2·4000) ≈ 1.1 %, so the
+    // ratio's lower limit is 1.0 minus 3 of those; the upper one is the issue's 1.2.
+    let at_half_a_metre = json!({"count": 4000, "distance_m": [0.5], "rotation_spread_deg": 0});
+    let random = json!({"count": 4000, "distance_m": [0.5, 1.0], "off_axis_deg": [15], "rotation_spread_deg": 40});
+    for poses in [at_half_a_metre, random] {
+        let s = sweep(&pose_sweep(&["epnp-gn", "epnp"], &[1.0], poses.clone()));
+        let (_, summary) = run(&s, None);
+        let cells = pose_cells(&summary);
+        for c in &cells {
+            assert_eq!(c.failures, 0, "{poses}");
+            let (rt, rr) = (c.translation_ratio.unwrap(), c.rotation_ratio.unwrap());
+            eprintln!(
+                "{} at {:?} m, {:?}°: {:.3} mm ({rt:.3}× CRLB), {:.3}° ({rr:.3}×)",
+                c.key.source.name(),
+                c.key.distance_m,
+                c.key.off_axis_deg,
+                c.rms_translation_mm.unwrap(),
+                c.rms_rotation_deg.unwrap()
+            );
+            match c.key.source.name() {
+                "epnp-gn" => {
+                    assert!((0.967..=1.2).contains(&rt), "epnp-gn translation {rt} × the bound");
+                    assert!((0.967..=1.2).contains(&rr), "epnp-gn rotation {rr} × the bound");
+                }
+                _ => {
+                    // EPnP alone is not the ML estimate: above epnp-gn, well above the bound
+                    let gn = cells
+                        .iter()
+                        .find(|g| g.key.source.name() == "epnp-gn" && g.key.distance_m == c.key.distance_m)
+                        .unwrap();
+                    assert!(rt > gn.translation_ratio.unwrap() + 0.05, "epnp {rt}");
+                }
+            }
+        }
+    }
+    // the list of bounds: at the nominal pose (facing the camera), linear in σ
+    let s = sweep(&pose_sweep(
+        &["epnp-gn"],
+        &[0.0, 1.0, 2.0],
+        json!({"count": 1, "distance_m": [0.5]}),
+    ));
+    let crlb = s.crlb();
+    assert_eq!(crlb.len(), 3);
+    assert_eq!(crlb[0].translation_mm, Some(0.0));
+    let one = &crlb[1];
+    assert!((one.translation_mm.unwrap() - 2.026).abs() < 0.001, "{one:?}");
+    assert!(
+        (one.rotation_deg.unwrap().to_radians() * 1e3 - 9.36).abs() < 0.01,
+        "{one:?}"
+    );
+    assert!((crlb[2].translation_mm.unwrap() - 2.0 * one.translation_mm.unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn noise_free_estimates_are_exact_in_a_pose_sweep() {
+    let s = sweep(&pose_sweep(
+        &["posit", "epnp", "epnp-gn"],
+        &[0.0],
+        json!({"count": 50, "distance_m": [0.3, 2.0], "off_axis_deg": [0, 25], "rotation_spread_deg": 60}),
+    ));
+    let (rows, summary) = run(&s, None);
+    assert_eq!(rows.len() as u64, s.trials());
+    for c in pose_cells(&summary) {
+        assert_eq!(c.failures, 0);
+        // measured: at most 3.3e-6 mm (POSIT at 2 m, its stopping tolerance 1e-9), 1.9e-7°:
+        // 1e-8 of the distance and 1e-6° hold with a margin of 3 and 5
+        let distance_mm = c.key.distance_m.unwrap() * 1e3;
+        assert!(
+            c.rms_translation_mm.unwrap() < 1e-8 * distance_mm,
+            "{:?}: {:?}",
+            c.key,
+            c.rms_translation_mm
+        );
+        assert!(
+            c.rms_rotation_deg.unwrap() < 1e-6,
+            "{:?}: {:?}",
+            c.key,
+            c.rms_rotation_deg
+        );
+        assert_eq!(c.crlb_translation_mm, Some(0.0));
+    }
+}
+
+// ---------------------------------------------------------------- the closed loop
+
+#[test]
+fn a_noise_free_sweep_with_the_truth_converges_in_every_trial() {
+    let s = sweep(&closed_loop(&["truth", "epnp"], &[0.0], &[0.0], 20));
+    let (rows, summary) = run(&s, None);
+    assert_eq!(rows.len(), 40);
+    for r in &rows {
+        let TrialOutcome::ClosedLoop(t) = &r.outcome else {
+            panic!("a pose trial in a closed-loop sweep")
+        };
+        assert!(t.converged, "trial {}: {}", r.index, t.stop);
+        // the truth in the loop: the control error is the true error, within tolerance
+        if s.cells[r.cell].source == PoseSource::Truth {
+            assert!(t.final_flange_error.0 <= 1.0 && t.final_flange_error.1 <= 0.1, "{t:?}");
+            assert_eq!(t.rms_estimation_error, Some((0.0, 0.0)));
+        }
+        // measured: 59–76 steps from ±30° starts (the notes' reference PBVS: median 68, max 76)
+        assert!((40..=120).contains(&t.steps), "trial {}: {} steps", r.index, t.steps);
+        assert!(t.min_joint_margin_deg.unwrap() >= 0.0);
+    }
+    for c in &summary.cells {
+        let CellSummary::ClosedLoop(c) = c else { unreachable!() };
+        assert_eq!(c.success_rate, 1.0);
+        assert_eq!(c.stops.get("converged"), Some(&20));
+        assert_eq!(c.final_error_histogram.counts.iter().sum::<u64>(), 20);
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_threads() {
+    let s = sweep(&closed_loop(
+        &["truth", "posit", "epnp", "epnp-gn", "ekf"],
+        &[0.5, 2.0],
+        &[0.0, 0.1],
+        6,
+    ));
+    let (one, summary_one) = run(&s, Some(1));
+    let (three, summary_three) = run(&s, Some(3));
+    assert_eq!(one, three);
+    assert_eq!(summary_one, summary_three);
+    let csv = |rows: &[TrialRow]| {
+        let mut out = Vec::new();
+        s.write_csv_header(&mut out).unwrap();
+        rows.iter().for_each(|r| s.write_csv_row(&mut out, r).unwrap());
+        out
+    };
+    assert_eq!(csv(&one), csv(&three));
+    // a trial is a pure function of its index: run alone, it gives its row
+    for i in [0u64, 17, 59, 119] {
+        assert_eq!(s.run_trial(i).unwrap(), one[i as usize]);
+    }
+    // and the rows are in trial order, every cell over the same starts
+    for (i, r) in one.iter().enumerate() {
+        assert_eq!(r.index, i as u64);
+        assert_eq!((r.cell, r.replicate), (i / 6, i % 6));
+    }
+    // the same with the pose-estimation experiment
+    let p = sweep(&pose_sweep(
+        &["posit", "epnp"],
+        &[1.0],
+        json!({"count": 300, "distance_m": [0.5], "rotation_spread_deg": 30}),
+    ));
+    assert_eq!(run(&p, Some(1)), run(&p, Some(2)));
+}
+
+#[test]
+fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
+    let s = sweep(&closed_loop(&["truth", "epnp", "ekf"], &[1.0], &[0.1], 4));
+    let (rows, _) = run(&s, None);
+    for r in &rows {
+        let TrialOutcome::ClosedLoop(t) = &r.outcome else {
+            unreachable!()
+        };
+        let scenario = s.trial_scenario(r.index).unwrap();
+        // through JSON, as `vservo sweep --trial N` prints it and `vservo run` reads it
+        let scenario = Scenario::from_json(&serde_json::to_string(&scenario).unwrap(), "<trial>").unwrap();
+        let setup = pbvs::setup(&scenario, scenario.pbvs.as_ref().unwrap(), "<trial>").unwrap();
+        let (lo, hi) = match &setup.start {
+            vservo::robot::RobotModel::Arm(a) => (a.arm().limits().lower().to_vec(), a.arm().limits().upper().to_vec()),
+            _ => unreachable!(),
+        };
+        let mut metrics = PbvsAccumulator::new(lo, hi);
+        pbvs::run(&scenario, &setup, &mut metrics_observer(&mut metrics)).unwrap();
+        let m = &metrics.runs[0];
+        assert_eq!(m.run, s.cells[r.cell].source.name());
+        assert_eq!((m.steps, m.converged), (t.steps, t.converged), "trial {}", r.index);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs());
+        assert!(
+            close(m.final_flange_error_mm, t.final_flange_error.0),
+            "trial {}",
+            r.index
+        );
+        assert!(
+            close(m.final_flange_error_deg, t.final_flange_error.1),
+            "trial {}",
+            r.index
+        );
+        if let Some((mm, deg)) = t.rms_estimation_error {
+            assert!(close(m.rms_estimation_error_mm, mm) && close(m.rms_estimation_error_deg, deg));
+        }
+    }
+}
+
+/// The library's own PBVS metrics as an observer.
+fn metrics_observer(m: &mut PbvsAccumulator) -> impl pbvs::PbvsObserver + '_ {
+    struct O<'a>(&'a mut PbvsAccumulator);
+    impl pbvs::PbvsObserver for O<'_> {
+        fn run_start(&mut self, run: &pbvs::PbvsRunStart) -> Result<(), String> {
+            self.0.run_start(run);
+            Ok(())
+        }
+        fn step(&mut self, _run: &pbvs::PbvsRunStart, step: &pbvs::PbvsStep) -> Result<(), String> {
+            self.0.step(step);
+            Ok(())
+        }
+        fn run_end(&mut self, _run: &pbvs::PbvsRunStart, end: &pbvs::PbvsRunEnd) -> Result<(), String> {
+            self.0.run_end(end);
+            Ok(())
+        }
+    }
+    O(m)
+}
+
+// ---------------------------------------------------------------- validation
+
+#[test]
+fn invalid_sweep_files_name_the_field() {
+    let good = closed_loop(&["truth", "epnp"], &[0.0, 1.0], &[0.0], 3);
+    let field_of = |edit: &dyn Fn(&mut Value)| {
+        let mut v = good.clone();
+        edit(&mut v);
+        let e = sweep_err(&v);
+        assert!(!e.to_string().contains('\n'), "{e}");
+        assert!(
+            e.to_string().starts_with("bad.json: ") || e.file.ends_with(".json"),
+            "{e}"
+        );
+        e.field
+    };
+    assert_eq!(
+        field_of(&|v| v["estimators"] = json!(["truth", "epnpp"])),
+        "estimators[1]"
+    );
+    assert_eq!(field_of(&|v| v["estimators"] = json!([])), "estimators");
+    assert_eq!(
+        field_of(&|v| v["estimators"] = json!(["epnp", "epnp"])),
+        "estimators[1]"
+    );
+    assert_eq!(field_of(&|v| v["noise_px"] = json!([0, -1])), "noise_px[1]");
+    assert_eq!(
+        field_of(&|v| v["outlier_fraction"] = json!([1.5])),
+        "outlier_fraction[0]"
+    );
+    assert_eq!(field_of(&|v| v["laws"] = json!(["paper", "ibvss"])), "laws[1]");
+    assert_eq!(field_of(&|v| v["starts"]["count"] = json!(0)), "starts.count");
+    assert_eq!(
+        field_of(&|v| v["starts"]["random_spread_deg"] = json!(0)),
+        "starts.random_spread_deg"
+    );
+    assert_eq!(field_of(&|v| v["max_steps"] = json!(0)), "max_steps");
+    assert_eq!(field_of(&|v| v["base"] = json!("nowhere.json")), "base");
+    assert_eq!(field_of(&|v| v["base"] = json!("paper_pose_estimation.json")), "base");
+    assert_eq!(field_of(&|v| v["name"] = json!("a/b")), "name");
+    assert_eq!(field_of(&|v| v["seeed"] = json!(1)), "seeed");
+    assert_eq!(field_of(&|v| v["starts"]["cuont"] = json!(1)), "starts.cuont");
+    assert_eq!(
+        field_of(&|v| v["poses"] = json!({"count": 1, "distance_m": [1]})),
+        "poses"
+    );
+    let e = sweep_err(&{
+        let mut v = good.clone();
+        v["estimators"] = json!(["truth", "epnpgn"]);
+        v
+    });
+    assert!(e.message.contains("did you mean `epnp-gn`?"), "{e}");
+    // a law the scenario format does not know names the sweep's field, not the base's
+    let e = sweep_err(&{
+        let mut v = good.clone();
+        v["laws"] = json!(["papr"]);
+        v
+    });
+    assert_eq!((e.file.as_str(), e.field.as_str()), ("bad.json", "laws[0]"), "{e}");
+    assert!(e.message.contains("paper"), "{e}");
+    // pose-estimation sweeps
+    let pose = pose_sweep(&["posit"], &[1.0], json!({"count": 10, "distance_m": [0.5]}));
+    let pose_field = |edit: &dyn Fn(&mut Value)| {
+        let mut v = pose.clone();
+        edit(&mut v);
+        sweep_err(&v).field
+    };
+    assert_eq!(
+        pose_field(&|v| v["estimators"] = json!(["posit", "ekf"])),
+        "estimators[1]"
+    );
+    assert_eq!(pose_field(&|v| v["estimators"] = json!(["truth"])), "estimators[0]");
+    assert_eq!(
+        pose_field(&|v| v["poses"]["distance_m"] = json!([0.01])),
+        "poses.distance_m[0]"
+    );
+    assert_eq!(
+        pose_field(&|v| v["poses"]["off_axis_deg"] = json!([90])),
+        "poses.off_axis_deg[0]"
+    );
+    assert_eq!(
+        pose_field(&|v| v["poses"]["rotation_spread_deg"] = json!(-1)),
+        "poses.rotation_spread_deg"
+    );
+    assert_eq!(pose_field(&|v| v["starts"] = json!({"count": 3})), "starts");
+    assert_eq!(pose_field(&|v| v["experiment"] = json!("pose")), "experiment");
+    let mut v = pose.clone();
+    v.as_object_mut().unwrap().remove("poses");
+    assert_eq!(sweep_err(&v).field, "poses");
+}
+
+#[test]
+fn shipped_sweeps_are_valid() {
+    for name in ["sweep_paper.json", "sweep_estimators.json", "sweep_report.json"] {
+        let s = Sweep::load(&scenarios().join(name)).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.trials() > 0, "{name}");
+    }
+    let paper = Sweep::load(&scenarios().join("sweep_paper.json")).unwrap();
+    assert_eq!(paper.trials(), 10_000, "the issue's target size");
+}
+
+// ---------------------------------------------------------------- the command
+
+#[cfg(feature = "record")]
+mod command {
+    use super::*;
+    use std::path::Path;
+    use std::process::Command;
+
+    fn vservo() -> Command {
+        Command::new(env!("CARGO_BIN_EXE_vservo"))
+    }
+
+    fn write_sweep(dir: &Path, v: &Value) -> PathBuf {
+        let mut v = v.clone();
+        // the base relative to the sweep file: here, an absolute path
+        let base = v["base"].as_str().unwrap().to_string();
+        v["base"] = json!(scenarios().join(base).display().to_string());
+        let p = dir.join("s.json");
+        std::fs::write(&p, v.to_string()).unwrap();
+        p
+    }
+
+    #[test]
+    fn the_csv_has_a_header_and_one_row_per_trial_and_the_summary_and_recording_follow() {
+        let dir = tempfile::tempdir().unwrap();
+        let v = closed_loop(&["truth", "posit", "ekf"], &[0.0, 1.0], &[0.0, 0.1], 5);
+        let file = write_sweep(dir.path(), &v);
+        let out = dir.path().join("out");
+        let status = vservo()
+            .args([
+                "sweep",
+                file.to_str().unwrap(),
+                "--out-dir",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(
+            lines[0],
+            "estimator,law,noise_px,outlier_fraction,start,seed,converged,stop,steps,final_flange_error_mm,\
+             final_flange_error_deg,rms_estimation_error_mm,rms_estimation_error_deg,max_feature_excursion_px,\
+             min_joint_margin_deg"
+        );
+        assert_eq!(lines.len(), 1 + 3 * 2 * 2 * 5);
+        for (i, l) in lines[1..].iter().enumerate() {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), 15, "row {i}: {l}");
+            assert!(["true", "false"].contains(&cells[6]), "row {i}: {l}");
+            assert_eq!(cells[4], (i % 5).to_string());
+            assert!(cells[9].parse::<f64>().unwrap().is_finite());
+        }
+        // the same as the library's rows
+        let s = Sweep::load(&file).unwrap();
+        let (rows, summary) = run(&s, None);
+        let mut expected = Vec::new();
+        s.write_csv_header(&mut expected).unwrap();
+        rows.iter().for_each(|r| s.write_csv_row(&mut expected, r).unwrap());
+        assert_eq!(csv.as_bytes(), &expected[..]);
+        let json: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(json["trials"], 60);
+        assert_eq!(json["cells"].as_array().unwrap().len(), 12);
+        assert_eq!(json["crlb"].as_array().unwrap().len(), 2);
+        assert!(json["crlb"][1]["translation_mm"].as_f64().unwrap() > 0.0);
+        assert!(json["run"]["wall_time_s"].as_f64().unwrap() > 0.0);
+        let cell = &json["cells"][0];
+        for key in [
+            "estimator",
+            "law",
+            "noise_px",
+            "success_rate",
+            "steps_median",
+            "steps_p95",
+            "final_flange_error_mm_median",
+            "final_flange_error_mm_p95",
+            "rms_estimation_error_mm_median",
+        ] {
+            assert!(cell.get(key).is_some(), "summary cell lacks {key}: {cell}");
+        }
+        // the summary in the file is the library's, number for number
+        let mut ours = serde_json::to_value(&summary).unwrap();
+        let mut theirs = json.clone();
+        theirs.as_object_mut().unwrap().remove("run");
+        ours.as_object_mut().unwrap().remove("run");
+        assert_eq!(ours, theirs);
+        // the recording: a blueprint, a plot per series and noise level, the bound
+        let rec = vservo::record::readback::read_recording(&out.join("t.rrd")).unwrap();
+        assert_eq!(rec.blueprints, 1);
+        let success = &rec.other_timelines["noise_mpx"]["/plots/o0/success_rate/posit"];
+        assert_eq!(success.iter().map(|(t, _)| *t).collect::<Vec<_>>(), vec![0, 1000]);
+        let bound = &rec.other_timelines["noise_mpx"]["/plots/o0/estimation_error_mm/crlb"];
+        assert_eq!(bound.len(), 2);
+        assert!(
+            rec.static_entities.iter().any(|e| e.starts_with("/hist/o1/ekf/")),
+            "{:?}",
+            rec.static_entities
+        );
+        // nothing left under a temporary name
+        let names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.ends_with(".part")), "{names:?}");
+    }
+
+    #[test]
+    fn an_invalid_sweep_file_is_one_line_naming_the_field_and_exit_code_2() {
+        let dir = tempfile::tempdir().unwrap();
+        for (edit, field) in [
+            (json!({"estimators": ["truth", "sqpnpp"]}), "estimators[1]"),
+            (json!({"noise_px": [0, "one"]}), "noise_px[1]"),
+            (
+                json!({"starts": {"count": 3, "random_spread_deg": 500}}),
+                "starts.random_spread_deg",
+            ),
+        ] {
+            let mut v = closed_loop(&["truth"], &[0.0], &[0.0], 3);
+            for (k, x) in edit.as_object().unwrap() {
+                v[k] = x.clone();
+            }
+            let file = write_sweep(dir.path(), &v);
+            let out = vservo().args(["sweep", file.to_str().unwrap()]).output().unwrap();
+            assert_eq!(out.status.code(), Some(2), "{field}");
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(stderr.lines().count(), 1, "{stderr}");
+            assert!(
+                stderr.starts_with(&format!("error: {}: {field}: ", file.display())),
+                "{stderr}"
+            );
+        }
+        // --threads 0 and a trial beyond the grid are bad input too
+        let file = write_sweep(dir.path(), &closed_loop(&["truth"], &[0.0], &[0.0], 3));
+        let out = vservo()
+            .args(["sweep", file.to_str().unwrap(), "--trial", "3"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let out = vservo()
+            .args(["sweep", file.to_str().unwrap(), "--threads", "0", "--out-dir"])
+            .arg(dir.path().join("o"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        // and --trial prints a scenario that `vservo run` accepts
+        let out = vservo()
+            .args(["sweep", file.to_str().unwrap(), "--trial", "2"])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        Scenario::from_json(&String::from_utf8_lossy(&out.stdout), "<trial>").unwrap();
+    }
+}
