@@ -4,11 +4,12 @@
 //!
 //! A quantile `p` is nearest-rank: the smallest value `x` such that at least `⌈p·n⌉` of the
 //! `n` values are ≤ `x` (so the median of an even count is the lower middle value). For
-//! integers it is exact. For reals the sketch keeps counts in bins of equal width in
-//! log10 (1000 per decade) and answers the geometric centre of the bin that holds the
-//! nearest-rank value, clamped to the smallest and largest value seen: within
-//! [`LogSketch::RELATIVE_ERROR`] (0.12 %) of the exact answer. Values below
-//! [`LogSketch::SMALLEST`] count as that value.
+//! integers it is exact. For reals the sketch keeps the values themselves up to
+//! [`LogSketch::EXACT_LIMIT`] of them (a cell of up to 1024 trials gets exact quantiles),
+//! then counts in bins of equal width in log10 (1000 per decade) and answers the
+//! geometric centre of the bin that holds the nearest-rank value, clamped to the smallest
+//! and largest value seen: within [`LogSketch::RELATIVE_ERROR`] (0.12 %) of the exact
+//! answer. Binned values below [`LogSketch::SMALLEST`] count as that value.
 
 use std::collections::BTreeMap;
 
@@ -61,7 +62,9 @@ impl IntCounts {
 /// A log-binned sketch of non-negative reals (see the module header).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogSketch {
-    /// Counts per bin `⌊log10(x)·BINS_PER_DECADE⌋`.
+    /// The values, while there are at most [`Self::EXACT_LIMIT`].
+    exact: Vec<f64>,
+    /// Counts per bin `⌊log10(x)·BINS_PER_DECADE⌋`, once binned.
     bins: BTreeMap<i32, u64>,
     /// Values counted as exactly zero.
     zeros: u64,
@@ -73,6 +76,7 @@ pub struct LogSketch {
 impl Default for LogSketch {
     fn default() -> Self {
         LogSketch {
+            exact: Vec::new(),
             bins: BTreeMap::new(),
             zeros: 0,
             n: 0,
@@ -83,6 +87,8 @@ impl Default for LogSketch {
 }
 
 impl LogSketch {
+    /// The most values kept as they are before they are binned.
+    pub const EXACT_LIMIT: usize = 1024;
     /// Bins per factor of ten.
     pub const BINS_PER_DECADE: f64 = 1000.0;
     /// The largest relative error of a quantile: half a bin, 10^(1/2000) − 1.
@@ -101,6 +107,17 @@ impl LogSketch {
         self.n += 1;
         self.min = self.min.min(value);
         self.max = self.max.max(value);
+        if self.n as usize <= Self::EXACT_LIMIT {
+            self.exact.push(value);
+            return;
+        }
+        for v in std::mem::take(&mut self.exact) {
+            self.bin(v);
+        }
+        self.bin(value);
+    }
+
+    fn bin(&mut self, value: f64) {
         if value == 0.0 {
             self.zeros += 1;
             return;
@@ -127,6 +144,11 @@ impl LogSketch {
             return None;
         }
         let rank = nearest_rank(p, self.n);
+        if self.n as usize <= Self::EXACT_LIMIT {
+            let mut sorted = self.exact.clone();
+            sorted.sort_by(f64::total_cmp);
+            return sorted.get(rank as usize - 1).copied();
+        }
         if rank <= self.zeros {
             return Some(0.0);
         }
@@ -196,7 +218,12 @@ mod tests {
         // measured: 1.15e-3 (half a bin); the bound is the bin's half width
         assert!(worst <= LogSketch::RELATIVE_ERROR, "{worst}");
         assert!(worst > 1e-5, "a sketch this exact is not binning: {worst}");
-        // a single value comes back exactly (clamped to the range seen)
+        // up to the limit, quantiles are exact
+        let mut small = LogSketch::default();
+        values[..LogSketch::EXACT_LIMIT].iter().for_each(|&v| small.add(v));
+        for p in [0.0, 0.25, 0.5, 0.95, 1.0] {
+            assert_eq!(small.quantile(p), Some(exact(&values[..LogSketch::EXACT_LIMIT], p)));
+        }
         let mut one = LogSketch::default();
         one.add(0.123456);
         assert_eq!(one.quantile(0.5), Some(0.123456));
