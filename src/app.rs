@@ -17,6 +17,8 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+pub mod sweep;
+
 /// A failed command: bad input (exit code 2) or a failed run (exit code 1).
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
@@ -419,6 +421,29 @@ pub const REPORT_SCENARIOS: [(&str, &str); 8] = [
     ),
 ];
 
+/// The report's sweeps: the files, in order, and what each shows. Small, so CI
+/// regenerates them within its time; `vservo sweep scenarios/sweep_paper.json` is the
+/// full closed-loop sweep.
+pub const REPORT_SWEEPS: [(&str, &str); 1] = [(
+    "sweep_report.json",
+    "A small Monte-Carlo sweep: every estimator and the truth in the loop from 20 random starts at 0–2 px",
+)];
+
+/// One sweep in `report.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReportSweep {
+    /// The sweep file.
+    pub sweep: String,
+    /// What it shows.
+    pub shows: String,
+    /// Its summary recording, relative to the report folder.
+    pub recording: String,
+    /// Its `trials.csv`, relative to the report folder.
+    pub trials_csv: String,
+    /// Its summary (`summary.json` without the machine-dependent run figures).
+    pub summary: crate::sim::sweep::SweepSummary,
+}
+
 /// The relative tolerance within which regenerated metrics must match the committed
 /// ones (the one place it is stated). Runs are deterministic, so on the same platform
 /// they match exactly; the margin covers other CPUs' floating-point libraries.
@@ -448,6 +473,8 @@ pub struct Report {
     pub figures: Vec<record::pose_estimation::FigureEntry>,
     /// Every run with its metrics.
     pub runs: Vec<ReportRun>,
+    /// The sweeps ([`REPORT_SWEEPS`]) with their summaries.
+    pub sweeps: Vec<ReportSweep>,
 }
 
 /// Run the paper's scenarios from `scenario_dir` into `out_dir`, write `report.json`
@@ -463,8 +490,9 @@ pub fn report(
         generator: format!("vservo {}", env!("CARGO_PKG_VERSION")),
         figures: Vec::new(),
         runs: Vec::new(),
+        sweeps: Vec::new(),
     };
-    let n = REPORT_SCENARIOS.len();
+    let n = REPORT_SCENARIOS.len() + REPORT_SWEEPS.len();
     for (i, (file, shows)) in REPORT_SCENARIOS.iter().enumerate() {
         progress(i, n, file);
         let path = scenario_dir.join(file);
@@ -486,6 +514,19 @@ pub fn report(
             shows: shows.to_string(),
             recording,
             metrics,
+        });
+    }
+    for (i, (file, shows)) in REPORT_SWEEPS.iter().enumerate() {
+        progress(REPORT_SCENARIOS.len() + i, n, file);
+        let sweep = sweep::load(&scenario_dir.join(file))?;
+        let name = sweep.spec.name.clone();
+        let out = sweep::run_sweep(&sweep, &out_dir.join(&name), None, &mut |_, _| {})?;
+        report.sweeps.push(ReportSweep {
+            sweep: format!("scenarios/{file}"),
+            shows: shows.to_string(),
+            recording: format!("{name}/{name}.rrd"),
+            trials_csv: format!("{name}/trials.csv"),
+            summary: out.summary,
         });
     }
     progress(n, n, "report.json");
@@ -510,6 +551,15 @@ pub fn report_readme(report: &Report) -> String {
             "| {} | {} — {} | `{}` | `{}` | {} |\n",
             f.figure, f.title, shows, f.recording, f.view_origin, key
         ));
+    }
+    if !report.sweeps.is_empty() {
+        out.push_str("\n| sweep | what it shows | recording | trials | trials per cell |\n|---|---|---|---|---|\n");
+        for s in &report.sweeps {
+            out.push_str(&format!(
+                "| `{}` | {} | `{}` (and `{}`) | {} | {} |\n",
+                s.sweep, s.shows, s.recording, s.trials_csv, s.summary.trials, s.summary.trials_per_cell
+            ));
+        }
     }
     out
 }
@@ -580,6 +630,47 @@ pub fn verify_report(report: &Report, dir: &std::path::Path) -> Result<(), AppEr
     Ok(())
 }
 
+/// Check that every sweep recording of a report reads back with a blueprint and one
+/// finite value per noise level in each of its plotted series.
+pub fn verify_report_sweeps(report: &Report, dir: &std::path::Path) -> Result<(), AppError> {
+    for s in &report.sweeps {
+        let path = dir.join(&s.recording);
+        let summary = record::readback::read_recording(&path).map_err(AppError::Run)?;
+        if summary.blueprints == 0 {
+            return Err(AppError::Run(format!("{}: no blueprint", path.display())));
+        }
+        let noise_levels: std::collections::BTreeSet<i64> = s
+            .summary
+            .crlb
+            .iter()
+            .map(|b| record::sweep::noise_mpx(b.noise_px))
+            .collect();
+        let series = summary
+            .other_timelines
+            .get(record::sweep::NOISE_TIMELINE)
+            .ok_or_else(|| AppError::Run(format!("{}: no plot against noise", path.display())))?;
+        for (entity, values) in series {
+            let at: std::collections::BTreeSet<i64> = values.iter().map(|(t, _)| *t).collect();
+            if !at.is_subset(&noise_levels) || values.iter().any(|(_, v)| !v.is_finite()) {
+                return Err(AppError::Run(format!(
+                    "{}: series {entity} has values off the noise levels or not finite",
+                    path.display()
+                )));
+            }
+        }
+        if !series
+            .keys()
+            .any(|e| e.contains("/success_rate/") || e.contains("/translation_mm/"))
+        {
+            return Err(AppError::Run(format!(
+                "{}: no success-rate or error series",
+                path.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Compare a report's metrics with a committed `report.json`: every number must agree
 /// within [`METRICS_TOLERANCE`] (relative), wall times excepted. Returns the differences.
 pub fn compare_reports(report: &Report, committed: &serde_json::Value) -> Result<Vec<String>, AppError> {
@@ -587,6 +678,7 @@ pub fn compare_reports(report: &Report, committed: &serde_json::Value) -> Result
     let mut diffs = Vec::new();
     compare_values("", &fresh["runs"], &committed["runs"], &mut diffs);
     compare_values("", &fresh["figures"], &committed["figures"], &mut diffs);
+    compare_values("", &fresh["sweeps"], &committed["sweeps"], &mut diffs);
     Ok(diffs)
 }
 

@@ -133,6 +133,29 @@ enum Command {
         #[arg(long, value_name = "REPORT_JSON")]
         compare: Option<PathBuf>,
     },
+    /// Repeat the closed loop (or the estimators alone) over a grid of estimators, laws,
+    /// pixel noise, outliers and random starts; write trials.csv, summary.json and a
+    /// summary recording.
+    #[command(after_help = "Example:\n  vservo sweep scenarios/sweep_paper.json\n  \
+        (writes recordings/paper_sweep/trials.csv, summary.json and paper_sweep.rrd)\n  \
+        vservo sweep scenarios/sweep_paper.json --trial 17 > trial.json && vservo run trial.json\n  \
+        (trial 17, row 17 of trials.csv counting from 0, as a scenario to record and view)")]
+    Sweep {
+        /// The sweep file (JSON).
+        sweep: PathBuf,
+        /// Where to write trials.csv, summary.json and the recording [default: recordings/<name>].
+        #[arg(long, value_name = "DIR")]
+        out_dir: Option<PathBuf>,
+        /// Worker threads [default: one per core]; the results do not depend on it.
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
+        /// Print the scenario of closed-loop trial N (from 0) instead of running the sweep.
+        #[arg(long, value_name = "N")]
+        trial: Option<u64>,
+    },
     /// Estimate a pose from your own 2-D–3-D correspondences; prints JSON.
     #[command(
         after_help = "Input: {\"camera\": {\"fx\": 600, \"fy\": 600, \"cx\": 640, \"cy\": 512}, \
@@ -308,7 +331,7 @@ fn execute(command: Command) -> Result<(), AppError> {
             };
             // a progress bar on a terminal; plain lines otherwise; nothing with --quiet
             let bar = (!quiet && std::io::stdout().is_terminal()).then(|| {
-                let bar = indicatif::ProgressBar::new(app::REPORT_SCENARIOS.len() as u64);
+                let bar = indicatif::ProgressBar::new((app::REPORT_SCENARIOS.len() + app::REPORT_SWEEPS.len()) as u64);
                 if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}") {
                     bar.set_style(style);
                 }
@@ -337,6 +360,7 @@ fn execute(command: Command) -> Result<(), AppError> {
             }
             if verify {
                 app::verify_report(&report, &out_dir)?;
+                app::verify_report_sweeps(&report, &out_dir)?;
                 if !quiet {
                     println!("verified: every figure's series reads back with one finite value per step");
                 }
@@ -358,6 +382,54 @@ fn execute(command: Command) -> Result<(), AppError> {
                         p.display(),
                         app::METRICS_TOLERANCE
                     );
+                }
+            }
+            Ok(())
+        }
+        Command::Sweep {
+            sweep: path,
+            out_dir,
+            threads,
+            quiet,
+            trial,
+        } => {
+            let sweep = app::sweep::load(&path)?;
+            if let Some(index) = trial {
+                println!("{}", app::sweep::trial_scenario_json(&sweep, index)?);
+                return Ok(());
+            }
+            let out_dir = out_dir.unwrap_or_else(|| app::sweep::default_out_dir(&sweep));
+            // a progress bar on a terminal; nothing otherwise
+            let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+                let bar = indicatif::ProgressBar::new(sweep.trials());
+                if let Ok(style) =
+                    indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} (ETA {eta})")
+                {
+                    bar.set_style(style);
+                }
+                bar
+            });
+            let out = app::sweep::run_sweep(&sweep, &out_dir, threads, &mut |done, _| {
+                if let Some(bar) = &bar {
+                    bar.set_position(done);
+                }
+            })?;
+            if let Some(bar) = bar {
+                bar.finish_and_clear();
+            }
+            if !quiet {
+                print!("{}", out.summary.table());
+                let per_step = out
+                    .info
+                    .core_time_per_step_us
+                    .map(|us| format!(", {us:.2} µs per step per core"))
+                    .unwrap_or_default();
+                println!(
+                    "{} trials in {:.2} s on {} threads{per_step}",
+                    out.summary.trials, out.info.wall_time_s, out.info.threads
+                );
+                for p in [&out.trials_csv, &out.summary_json, &out.recording] {
+                    println!("wrote {}", p.display());
                 }
             }
             Ok(())

@@ -14,6 +14,7 @@
 pub mod pbvs;
 pub mod pose_estimation;
 pub mod readback;
+pub mod sweep;
 
 use crate::estimate::Method;
 use crate::geometry::Pose;

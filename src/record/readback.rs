@@ -19,6 +19,9 @@ pub struct RecordingSummary {
     pub scalars: BTreeMap<String, Vec<(i64, f64)>>,
     /// Number of blueprint stores seen.
     pub blueprints: usize,
+    /// Scalar values on sequence timelines other than `step`, per timeline and entity
+    /// path, in timeline order (a sweep's plots run along `noise_mpx`).
+    pub other_timelines: BTreeMap<String, BTreeMap<String, Vec<(i64, f64)>>>,
 }
 
 /// Decode a `.rrd` file. Fails on a file that is not a recording or is cut short.
@@ -45,6 +48,24 @@ pub fn read_recording(path: &Path) -> Result<RecordingSummary, String> {
                     continue;
                 }
                 let Some(steps) = chunk.timelines().get(&rerun::TimelineName::from_static_str("step")) else {
+                    for (name, timeline) in chunk.timelines() {
+                        if name.as_str() == "time" || name.as_str() == "log_time" || name.as_str() == "log_tick" {
+                            continue;
+                        }
+                        let values: Vec<f64> = chunk
+                            .iter_component::<rerun::components::Scalar>(scalar_id)
+                            .map(|row| row.first().map(|s| s.0 .0).unwrap_or(f64::NAN))
+                            .collect();
+                        if !values.is_empty() {
+                            summary
+                                .other_timelines
+                                .entry(name.to_string())
+                                .or_default()
+                                .entry(entity.clone())
+                                .or_default()
+                                .extend(timeline.times_raw().iter().copied().zip(values));
+                        }
+                    }
                     continue;
                 };
                 *summary.step_rows.entry(entity.clone()).or_default() += chunk.num_rows();
@@ -61,7 +82,11 @@ pub fn read_recording(path: &Path) -> Result<RecordingSummary, String> {
             LogMsg::BlueprintActivationCommand(_) => {}
         }
     }
-    for series in summary.scalars.values_mut() {
+    for series in summary
+        .scalars
+        .values_mut()
+        .chain(summary.other_timelines.values_mut().flat_map(|t| t.values_mut()))
+    {
         series.sort_by_key(|(s, _)| *s);
     }
     summary.static_entities.sort();
