@@ -331,8 +331,8 @@ pub fn run_trial(
     })
 }
 
-/// A fixed histogram of the final flange error: bins of a quarter of the translation
-/// tolerance up to five times it, and one more for everything beyond.
+/// A fixed histogram of the final flange error: bins of half the translation tolerance
+/// up to five times it, and one more for everything beyond.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ErrorHistogram {
     /// The width of a bin (mm); bin `i` holds errors in `[i·w, (i+1)·w)`.
@@ -342,12 +342,12 @@ pub struct ErrorHistogram {
 }
 
 /// Bins of the final-error histogram below its overflow bin.
-pub const HISTOGRAM_BINS: usize = 20;
+pub const HISTOGRAM_BINS: usize = 10;
 
 impl ErrorHistogram {
     fn new(tolerance_mm: f64) -> Self {
         ErrorHistogram {
-            bin_mm: tolerance_mm / 4.0,
+            bin_mm: tolerance_mm / 2.0,
             counts: vec![0; HISTOGRAM_BINS + 1],
         }
     }
