@@ -1,6 +1,6 @@
 //! One closed-loop trial of a sweep, and the summary of a cell of them.
 //!
-//! A trial is one run of the PBVS loop ([`crate::sim::pbvs::run`]) of the base scenario
+//! A trial is one run of the PBVS loop ([`crate::sim::pbvs::run_one`]) of the base scenario
 //! with the trial's seed, the cell's noise, outliers, estimator and law, from random start
 //! `k` and with the sweep's step limit: exactly the run `vservo run` makes of
 //! [`super::Sweep::trial_scenario`] (a test checks it). An observer keeps a handful of
@@ -269,7 +269,6 @@ pub fn run_trial(
     let (lower, upper) = (arm.limits().lower().to_vec(), arm.limits().upper().to_vec());
     let mut setup = law.clone();
     setup.start = RobotModel::Arm(ArmRobot::new(arm, &q).map_err(|e| format!("start {start}: {e}"))?);
-    setup.runs = vec![key.source];
     setup.max_steps = grid.max_steps;
     let mut scenario = sweep.base.clone();
     scenario.seed = seed;
@@ -293,7 +292,7 @@ pub fn run_trial(
         margin: None,
         stop: None,
     };
-    match pbvs::run(&scenario, &setup, &mut observer) {
+    match pbvs::run_one(&scenario, &setup, 0, key.source, &mut observer) {
         Ok(_) => {}
         Err(_) if observer.stop.is_none() && observer.steps == 0 => {
             // the estimator could not read the desired image: the run never started
