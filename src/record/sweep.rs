@@ -6,7 +6,7 @@
 //! - `plots/<tab>/<metric>/<series>`: one series per estimator (and law, when the sweep
 //!   has several), with the Cramér–Rao bound as its own series `crlb` under the
 //!   estimation-error metrics;
-//! - `hist/<tab>/<series>/<noise>`: the final flange error's distribution, one bar chart
+//! - `hist/<tab>/<series>/sigma_<σ in mpx>mpx`: the final flange error's distribution, one bar chart
 //!   per noise level, overlaid in one view per series (closed loop);
 //! - `meta/sweep`, `meta/summary`: the sweep file and a table of every cell.
 //!
@@ -232,9 +232,10 @@ fn noise_color(i: usize, n: usize) -> rerun::Color {
     rerun::Color::from_rgb(r.round() as u8, g.round() as u8, 60)
 }
 
-/// The leaf of a noise level's bar chart: `0px`, `0_5px`, `2px`.
+/// The leaf of a noise level's bar chart, σ in millipixels, zero-padded so that the
+/// viewer's legend lists them in order: `sigma_0000mpx`, `sigma_0500mpx`, `sigma_2000mpx`.
 fn noise_leaf(sigma_px: f64) -> String {
-    entity_part(&format!("{sigma_px}px"))
+    format!("sigma_{:04}mpx", noise_mpx(sigma_px))
 }
 
 /// The blueprint: one tab per outlier fraction (and pose), plots then bar charts; a last

@@ -20,7 +20,7 @@ use crate::geometry::{pose_distance, pose_vector_error, vector_from_pose, Pose};
 use crate::sim::metrics::{report_scale, ComponentValues};
 use crate::sim::pbvs::PoseSource;
 use crate::sim::rng_from_seed;
-use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::Serialize;
 
@@ -103,30 +103,28 @@ impl PoseTrial {
     }
 }
 
-/// The target at `distance_m` on the optical axis turned `off_axis_deg` towards +x,
-/// facing the camera (the pose at which the sweep's `crlb` list is computed).
+/// The target's centre `distance_m` from the camera, `off_axis_deg` from the optical axis
+/// towards +x (image right), facing the camera: the pose at which the sweep's `crlb` list
+/// is computed, and the centre of every random pose of the cell. A fixed direction keeps
+/// a bias along X (the `posit-centroid` reading's) from averaging out over the poses.
 pub fn nominal_pose(distance_m: f64, off_axis_deg: f64) -> Pose {
     let a = off_axis_deg.to_radians();
     Pose::translation(distance_m * a.sin(), 0.0, distance_m * a.cos())
 }
 
-/// Random pose `k` of a cell (see [`super::PosesSpec`]): drawn from the sweep's seed and
-/// `k` alone, so every cell's pose `k` has the same direction and rotation.
+/// Random pose `k` of a cell (see [`super::PosesSpec`]): the target's centre at the
+/// nominal position ([`nominal_pose`]), turned by a rotation drawn from the sweep's seed
+/// and `k` alone, so every cell's pose `k` has the same rotation.
 pub fn random_pose(sweep: &Sweep, grid: &PoseGrid, k: usize, distance_m: f64, off_axis_deg: f64) -> Pose {
     let mut rng = rng_from_seed(stream_seed(sweep.seed, Stream::Pose, k as u64));
-    let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
-    // a uniformly random axis: z uniform in [−1, 1], its own azimuth uniform
+    // a uniformly random axis: z uniform in [−1, 1], its azimuth uniform
     let z: f64 = rng.random_range(-1.0..=1.0);
     let phi = rng.random_range(0.0..std::f64::consts::TAU);
     let r = (1.0 - z * z).max(0.0).sqrt();
     let axis = Vector3::new(r * phi.cos(), r * phi.sin(), z);
     let angle = rng.random_range(0.0..=1.0) * grid.rotation_spread_deg.to_radians();
-    let a = off_axis_deg.to_radians();
-    let centre = Vector3::new(a.sin() * azimuth.cos(), a.sin() * azimuth.sin(), a.cos()) * distance_m;
-    Pose::from_parts(
-        Translation3::from(centre),
-        UnitQuaternion::from_scaled_axis(axis * angle),
-    )
+    let centre = nominal_pose(distance_m, off_axis_deg).translation;
+    Pose::from_parts(centre, UnitQuaternion::from_scaled_axis(axis * angle))
 }
 
 /// Run one pose-estimation trial: cell `cell`, random pose `k`, seed `seed`.

@@ -102,9 +102,9 @@ pub struct StartsSpec {
 }
 
 /// Random poses of the target in the camera frame, `count` per cell: the target's centre
-/// at `distance_m` from the camera, `off_axis_deg` from the optical axis towards a
-/// uniformly random direction, turned from facing the camera by a rotation about a
-/// uniformly random axis by an angle uniform in [0, `rotation_spread_deg`].
+/// at `distance_m` from the camera, `off_axis_deg` from the optical axis towards +x
+/// (image right), turned from facing the camera by a rotation about a uniformly random
+/// axis by an angle uniform in [0, `rotation_spread_deg`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PosesSpec {
