@@ -134,7 +134,7 @@ impl SweepSpec {
             let message = suggest_known_name(&e.into_inner().to_string());
             ScenarioError {
                 file: file.to_string(),
-                field: if path == "." || path.is_empty() {
+                field: if path == "." || path == "?" || path.is_empty() {
                     "(top level)".into()
                 } else {
                     path
