@@ -202,7 +202,7 @@ struct TrialObserver<'a> {
     final_error: (f64, f64),
     estimation_sum_sq: (f64, f64),
     estimates: usize,
-    excursion: Option<f64>,
+    excursion_sq: Option<f64>,
     margin: Option<f64>,
     stop: Option<&'static str>,
 }
@@ -221,13 +221,14 @@ impl PbvsObserver for TrialObserver<'_> {
             self.estimation_sum_sq.1 += dr.to_degrees().powi(2);
             self.estimates += 1;
         }
+        // the squared distance here, its root once at the end
         let k = self.camera.intrinsics();
         for &id in &s.observation.ids {
             let pc = s.camera_from_target * self.target[id];
             if pc.z > 0.0 {
                 let px = k.project(&pc);
-                let r = (px.x - k.cx).hypot(px.y - k.cy);
-                self.excursion = Some(self.excursion.map_or(r, |e: f64| e.max(r)));
+                let r2 = (px.x - k.cx).powi(2) + (px.y - k.cy).powi(2);
+                self.excursion_sq = Some(self.excursion_sq.map_or(r2, |e: f64| e.max(r2)));
             }
         }
         for (j, c) in s.controller_q.iter().enumerate() {
@@ -288,7 +289,7 @@ pub fn run_trial(
         final_error: (0.0, 0.0),
         estimation_sum_sq: (0.0, 0.0),
         estimates: 0,
-        excursion: None,
+        excursion_sq: None,
         margin: None,
         stop: None,
     };
@@ -325,7 +326,7 @@ pub fn run_trial(
         steps: o.steps,
         final_flange_error: o.final_error,
         rms_estimation_error,
-        max_feature_excursion_px: o.excursion,
+        max_feature_excursion_px: o.excursion_sq.map(f64::sqrt),
         min_joint_margin_deg: o.margin,
     })
 }
