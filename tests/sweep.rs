@@ -162,6 +162,66 @@ fn noise_free_estimates_are_exact_in_a_pose_sweep() {
     }
 }
 
+/// Split one CSV line into its cells, RFC 4180 quotes understood.
+fn csv_cells(line: &str) -> Vec<String> {
+    let (mut cells, mut cell, mut quoted, mut chars) = (Vec::new(), String::new(), false, line.chars().peekable());
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cell.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => cells.push(std::mem::take(&mut cell)),
+            (c, _) => cell.push(c),
+        }
+    }
+    cells.push(cell);
+    cells
+}
+
+#[test]
+fn a_pose_sweep_counts_failures_and_writes_them_in_the_csv() {
+    // 60° off axis the cube is outside the paper camera's field of view (±46.8° across):
+    // no feature, a failure per trial, no bound; on the axis every trial succeeds
+    let s = sweep(&pose_sweep(
+        &["posit", "epnp"],
+        &[1.0],
+        json!({"count": 7, "distance_m": [0.5], "off_axis_deg": [0, 60]}),
+    ));
+    let (rows, summary) = run(&s, None);
+    let cells = pose_cells(&summary);
+    for c in &cells {
+        match c.key.off_axis_deg {
+            Some(a) if a == 60.0 => {
+                assert_eq!(
+                    (c.failures, c.rms_translation_mm, c.crlb_translation_mm),
+                    (7, None, None)
+                );
+            }
+            _ => assert_eq!(c.failures, 0),
+        }
+    }
+    let mut out = Vec::new();
+    s.write_csv_header(&mut out).unwrap();
+    rows.iter().for_each(|r| s.write_csv_row(&mut out, r).unwrap());
+    let text = String::from_utf8(out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + rows.len());
+    let header = csv_cells(lines[0]);
+    assert_eq!(header.len(), 21);
+    for line in &lines[1..] {
+        let cells = csv_cells(line);
+        assert_eq!(cells.len(), header.len(), "{line}");
+        let ok = cells[8] == "true";
+        assert_eq!(cells[9].is_empty(), !ok, "{line}");
+        if !ok {
+            assert_eq!(cells[7], "0", "no feature in view: {line}");
+            assert!(cells[20].contains("correspondences"), "the failure is named: {line}");
+        }
+    }
+}
+
 // ---------------------------------------------------------------- the closed loop
 
 #[test]
