@@ -432,7 +432,9 @@ impl Sweep {
     }
 
     /// The scenario a closed-loop trial runs: the base with the trial's seed, noise,
-    /// estimator, law, start and step limit. `vservo run` of it gives the trial's run.
+    /// estimator, law, start and step limit. The first run `vservo run` makes of it is the
+    /// trial's (for a `truth` trial the scenario keeps the base's first estimator, which
+    /// runs second: a scenario needs one).
     pub fn trial_scenario(&self, index: u64) -> Result<Scenario, String> {
         let SweepGrid::ClosedLoop(g) = &self.grid else {
             return Err("only closed-loop trials are scenarios".into());
