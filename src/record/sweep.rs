@@ -56,14 +56,37 @@ fn entity_part(name: &str) -> String {
         .collect()
 }
 
-/// A series of the plots: an estimator and, when the sweep has several, a law.
+/// A series of the plots: an estimator and, when the sweep has several, a law (its index
+/// in the sweep's list picks the series' shade and marker).
 #[derive(Debug, Clone, PartialEq)]
 struct Series {
     source: PoseSource,
     law: Option<String>,
+    law_index: usize,
 }
 
+/// The markers that tell the laws of one estimator apart.
+const LAW_MARKERS: [rerun::components::MarkerShape; 6] = [
+    rerun::components::MarkerShape::Circle,
+    rerun::components::MarkerShape::Diamond,
+    rerun::components::MarkerShape::Square,
+    rerun::components::MarkerShape::Cross,
+    rerun::components::MarkerShape::Up,
+    rerun::components::MarkerShape::Asterisk,
+];
+
 impl Series {
+    /// The estimator's colour, lighter for each further law.
+    fn color(&self) -> [u8; 3] {
+        let base = source_color(self.source);
+        let t = (self.law_index % 3) as f64 * 0.3;
+        base.map(|c| (c as f64 + (255.0 - c as f64) * t).round() as u8)
+    }
+
+    fn marker(&self) -> rerun::components::MarkerShape {
+        LAW_MARKERS[self.law_index % LAW_MARKERS.len()]
+    }
+
     fn entity(&self) -> String {
         match &self.law {
             Some(l) => format!("{}__{}", entity_part(self.source.name()), entity_part(l)),
@@ -127,9 +150,10 @@ fn series_of(sweep: &Sweep) -> Vec<Series> {
         .sources
         .iter()
         .flat_map(|&source| {
-            laws.iter().map(move |law| Series {
+            laws.iter().enumerate().map(move |(law_index, law)| Series {
                 source,
                 law: law.clone(),
+                law_index,
             })
         })
         .collect()
@@ -184,7 +208,14 @@ fn pose_value(plot: &str, c: &PoseCell) -> Option<f64> {
     }
 }
 
-fn style(rec: &RecordingStream, path: &str, name: &str, color: [u8; 3], width: f32) -> Result<(), RecordError> {
+fn style(
+    rec: &RecordingStream,
+    path: &str,
+    name: &str,
+    color: [u8; 3],
+    width: f32,
+    marker: rerun::components::MarkerShape,
+) -> Result<(), RecordError> {
     let color = rerun::Color::from_rgb(color[0], color[1], color[2]);
     rec.log_static(
         path,
@@ -196,6 +227,7 @@ fn style(rec: &RecordingStream, path: &str, name: &str, color: [u8; 3], width: f
             &rerun::SeriesPoints::new()
                 .with_names([name])
                 .with_colors([color])
+                .with_markers([marker])
                 .with_marker_sizes([4.0f32]),
         ],
     )?;
@@ -313,7 +345,7 @@ pub fn record(sweep: &Sweep, summary: &SweepSummary, table: &str, sink: &Sink) -
         for &(plot, _) in plots {
             for s in &series {
                 let path = format!("plots/{}/{plot}/{}", tab.entity, s.entity());
-                style(rec, &path, &s.label(), source_color(s.source), 2.0)?;
+                style(rec, &path, &s.label(), s.color(), 2.0, s.marker())?;
                 let points: Vec<(f64, Option<f64>)> = cells
                     .iter()
                     .filter(|c| in_series(s, cell_key(c)))
@@ -366,7 +398,14 @@ pub fn record(sweep: &Sweep, summary: &SweepSummary, table: &str, sink: &Sink) -
                     SweepGrid::ClosedLoop(_) => "Cramér–Rao bound at the desired pose",
                     SweepGrid::PoseEstimation(_) => "Cramér–Rao bound",
                 };
-                style(rec, &path, name, TRUTH_COLOR, 6.0)?;
+                style(
+                    rec,
+                    &path,
+                    name,
+                    TRUTH_COLOR,
+                    6.0,
+                    rerun::components::MarkerShape::Circle,
+                )?;
                 send_series(rec, &path, &bound)?;
             }
         }
