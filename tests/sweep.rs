@@ -193,7 +193,7 @@ fn a_pose_sweep_counts_failures_and_writes_them_in_the_csv() {
     let cells = pose_cells(&summary);
     for c in &cells {
         match c.key.off_axis_deg {
-            Some(a) if a == 60.0 => {
+            Some(60.0) => {
                 assert_eq!(
                     (c.failures, c.rms_translation_mm, c.crlb_translation_mm),
                     (7, None, None)
