@@ -304,7 +304,7 @@ fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
             vservo::robot::RobotModel::Arm(a) => (a.arm().limits().lower().to_vec(), a.arm().limits().upper().to_vec()),
             _ => unreachable!(),
         };
-        let mut metrics = PbvsAccumulator::new(lo, hi);
+        let mut metrics = PbvsAccumulator::new(lo, hi).with_image(scenario.camera.size());
         pbvs::run(&scenario, &setup, &mut metrics_observer(&mut metrics)).unwrap();
         let m = &metrics.runs[0];
         assert_eq!(m.run, s.cells[r.cell].source.name());
@@ -323,6 +323,11 @@ fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
         if let Some((mm, deg)) = t.rms_estimation_error {
             assert!(close(m.rms_estimation_error_mm, mm) && close(m.rms_estimation_error_deg, deg));
         }
+        assert!(
+            close(m.feature_excursion_px, t.max_feature_excursion_px.unwrap()),
+            "trial {}",
+            r.index
+        );
     }
 }
 

@@ -19,6 +19,7 @@ use crate::camera::Camera;
 use crate::geometry::{pose_distance, Pose};
 use crate::robot::{ArmRobot, RobotModel};
 use crate::scenario::{ConfigurationSpec, Scenario};
+use crate::sim::metrics::PbvsAccumulator;
 use crate::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep, PoseSource, StopReason};
 use crate::sim::rng_from_seed;
 use nalgebra::Point3;
@@ -71,8 +72,9 @@ pub struct ClosedLoopTrial {
     /// estimate from the true pose; zero with the truth in the loop, `None` when no step
     /// had an estimate.
     pub rms_estimation_error: Option<(f64, f64)>,
-    /// The largest distance (px) of a feature's true image from the principal point over
-    /// the run, for the features in view: how far the features strayed towards the border.
+    /// The features' largest excursion towards the image border (px): how much closer to
+    /// it a feature came than in the first and the desired image, whichever is closer (the
+    /// loop metrics' `feature_excursion_px`).
     pub max_feature_excursion_px: Option<f64>,
     /// The smallest distance (degrees) of a joint from its nearest position limit, in the
     /// controller's angles, over the run; `None` for the free flyer.
@@ -172,10 +174,11 @@ pub fn trial_scenario(sweep: &Sweep, cell: &CellKey, start_q_deg: Vec<f64>, seed
         p.law = cell.law.clone().unwrap_or_default();
         p.start = ConfigurationSpec {
             q_deg: Some(start_q_deg),
-            flange: None,
-            random_spread_deg: None,
+            ..ConfigurationSpec::default()
         };
         p.max_steps = max_steps;
+        // the sweep's grid makes the runs; the base's own list is not used
+        p.runs.clear();
         match cell.source {
             PoseSource::Truth => p.include_truth = true,
             PoseSource::Estimator(m) => {
@@ -191,46 +194,27 @@ pub fn trial_scenario(sweep: &Sweep, cell: &CellKey, start_q_deg: Vec<f64>, seed
     s
 }
 
-/// Keeps what a trial reports, step by step, without storing steps.
+/// Keeps what a trial reports, step by step, without storing steps: the loop's own
+/// metrics ([`PbvsAccumulator`], so a trial's numbers mean what `vservo run`'s do), the
+/// number of estimates and the smallest joint margin.
 struct TrialObserver<'a> {
-    camera: &'a Camera,
-    target: &'a [Point3<f64>],
+    metrics: PbvsAccumulator,
     lower: &'a [f64],
     upper: &'a [f64],
-    truth: bool,
-    steps: usize,
-    final_error: (f64, f64),
-    estimation_sum_sq: (f64, f64),
     estimates: usize,
-    excursion_sq: Option<f64>,
     margin: Option<f64>,
     stop: Option<&'static str>,
 }
 
 impl PbvsObserver for TrialObserver<'_> {
-    fn run_start(&mut self, _run: &PbvsRunStart) -> Result<(), String> {
+    fn run_start(&mut self, run: &PbvsRunStart) -> Result<(), String> {
+        self.metrics.run_start(run);
         Ok(())
     }
 
     fn step(&mut self, _run: &PbvsRunStart, s: &PbvsStep) -> Result<(), String> {
-        self.steps = s.step + 1;
-        self.final_error = (s.true_error.0 * 1e3, s.true_error.1.to_degrees());
-        if let Some(e) = &s.estimate {
-            let (dt, dr) = pose_distance(&e.camera_from_target, &s.camera_from_target);
-            self.estimation_sum_sq.0 += (dt * 1e3).powi(2);
-            self.estimation_sum_sq.1 += dr.to_degrees().powi(2);
-            self.estimates += 1;
-        }
-        // the squared distance here, its root once at the end
-        let k = self.camera.intrinsics();
-        for &id in &s.observation.ids {
-            let pc = s.camera_from_target * self.target[id];
-            if pc.z > 0.0 {
-                let px = k.project(&pc);
-                let r2 = (px.x - k.cx).powi(2) + (px.y - k.cy).powi(2);
-                self.excursion_sq = Some(self.excursion_sq.map_or(r2, |e: f64| e.max(r2)));
-            }
-        }
+        self.metrics.step(s);
+        self.estimates += usize::from(s.estimate.is_some());
         for (j, c) in s.controller_q.iter().enumerate() {
             if let (Some(lo), Some(hi)) = (self.lower.get(j), self.upper.get(j)) {
                 let m = (c - lo).min(hi - c).to_degrees();
@@ -241,6 +225,7 @@ impl PbvsObserver for TrialObserver<'_> {
     }
 
     fn run_end(&mut self, _run: &PbvsRunStart, end: &PbvsRunEnd) -> Result<(), String> {
+        self.metrics.run_end(end);
         self.stop = Some(stop_name(&end.stop));
         Ok(())
     }
@@ -278,24 +263,17 @@ pub fn run_trial(
     if let PoseSource::Estimator(m) = key.source {
         scenario.estimators = vec![m];
     }
-    let target = scenario.target().points3();
     let mut observer = TrialObserver {
-        camera: &scenario.camera,
-        target: &target,
+        metrics: PbvsAccumulator::new(lower.clone(), upper.clone()).with_image(scenario.camera.size()),
         lower: &lower,
         upper: &upper,
-        truth: key.source == PoseSource::Truth,
-        steps: 0,
-        final_error: (0.0, 0.0),
-        estimation_sum_sq: (0.0, 0.0),
         estimates: 0,
-        excursion_sq: None,
         margin: None,
         stop: None,
     };
     match pbvs::run_one(&scenario, &setup, 0, key.source, &mut observer) {
         Ok(_) => {}
-        Err(_) if observer.stop.is_none() && observer.steps == 0 => {
+        Err(_) if observer.stop.is_none() && observer.metrics.runs.is_empty() => {
             // the estimator could not read the desired image: the run never started
             let (dt, dr) = pose_distance(&setup.start.base_from_flange(), &setup.desired.base_from_flange());
             return Ok(ClosedLoopTrial {
@@ -310,24 +288,27 @@ pub fn run_trial(
         }
         Err(e) => return Err(e),
     }
-    let o = observer;
-    let stop = o.stop.ok_or("internal error: the run did not end")?;
-    let rms_estimation_error = if o.truth {
-        Some((0.0, 0.0))
-    } else if o.estimates > 0 {
-        let n = o.estimates as f64;
-        Some(((o.estimation_sum_sq.0 / n).sqrt(), (o.estimation_sum_sq.1 / n).sqrt()))
-    } else {
-        None
+    let stop = observer.stop.ok_or("internal error: the run did not end")?;
+    let m = observer
+        .metrics
+        .runs
+        .pop()
+        .ok_or("internal error: the run has no metrics")?;
+    let rms_estimation_error = match key.source {
+        PoseSource::Truth => Some((0.0, 0.0)),
+        PoseSource::Estimator(_) if observer.estimates > 0 => {
+            Some((m.rms_estimation_error_mm, m.rms_estimation_error_deg))
+        }
+        PoseSource::Estimator(_) => None,
     };
     Ok(ClosedLoopTrial {
-        converged: stop == "converged",
+        converged: m.converged,
         stop,
-        steps: o.steps,
-        final_flange_error: o.final_error,
+        steps: m.steps,
+        final_flange_error: (m.final_flange_error_mm, m.final_flange_error_deg),
         rms_estimation_error,
-        max_feature_excursion_px: o.excursion_sq.map(f64::sqrt),
-        min_joint_margin_deg: o.margin,
+        max_feature_excursion_px: m.feature_excursion_px.is_finite().then_some(m.feature_excursion_px),
+        min_joint_margin_deg: observer.margin,
     })
 }
 

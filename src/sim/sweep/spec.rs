@@ -13,7 +13,9 @@
 //! the `pbvs.law` names, so what the scenario format learns the sweep accepts.
 //! `"experiment": "pose_estimation"` sweeps the estimators alone over seeded random
 //! poses (`poses`) instead of closing the loop (`starts`). Omitted lists default to the
-//! base scenario's value (its noise, its law, its step limit, its seed).
+//! base scenario's value (its noise, its law, its step limit, its seed). Everything else
+//! of the base applies to every trial (gain, tolerances, latency, the EKF's control
+//! input, …) except its `runs` list: the grid makes the runs.
 
 use crate::scenario::{suggest_known_name, ScenarioError};
 use serde::{Deserialize, Serialize};
