@@ -93,6 +93,15 @@ pub fn run_scenario(scenario: &Scenario, sink: &Sink) -> Result<(RunMetrics, Opt
 
 /// [`run_scenario`] with every option.
 pub fn run_scenario_with(scenario: &Scenario, options: &RunOptions) -> Result<(RunMetrics, Option<PathBuf>), AppError> {
+    run_scenario_with_status(scenario, options).map(|(m, written)| (m, written.map(|(path, _)| path)))
+}
+
+/// [`run_scenario_with`], also telling whether the file written was left as it was
+/// because it already held the same content (see [`Recording::finish_with_status`]).
+pub fn run_scenario_with_status(
+    scenario: &Scenario,
+    options: &RunOptions,
+) -> Result<(RunMetrics, Option<(PathBuf, bool)>), AppError> {
     let sink = &options.sink;
     check_outputs(options)?;
     let pacer = crate::live::Pacer::new(options.realtime, options.cancel.clone());
@@ -128,10 +137,10 @@ fn run_pose_estimation(
     sink: &Sink,
     mut trace: Option<Trace>,
     mut pacer: crate::live::Pacer,
-) -> Result<(PoseEstimationMetrics, Option<PathBuf>), AppError> {
+) -> Result<(PoseEstimationMetrics, Option<(PathBuf, bool)>), AppError> {
     use record::pose_estimation as rec_pe;
-    let recording =
-        Recording::open(&scenario.name, sink, rec_pe::blueprint()).map_err(|e| AppError::Run(e.to_string()))?;
+    let recording = Recording::open_identified(&scenario.name, &identity(scenario), sink, rec_pe::blueprint(scenario))
+        .map_err(|e| AppError::Run(e.to_string()))?;
     let rec = &recording.rec;
     rec_pe::log_static(rec, scenario).map_err(|e| AppError::Run(e.to_string()))?;
     let target = scenario.target();
@@ -164,8 +173,15 @@ fn run_pose_estimation(
     }
     let metrics = pose_estimation_metrics(&scenario.name, steps, &accumulators);
     rec_pe::log_metrics(rec, &metrics).map_err(|e| AppError::Run(e.to_string()))?;
-    let path = recording.finish().map_err(|e| AppError::Run(e.to_string()))?;
+    let path = recording
+        .finish_with_status()
+        .map_err(|e| AppError::Run(e.to_string()))?;
     Ok((metrics, path))
+}
+
+/// What a recording is made from, for its fixed id: the scenario as JSON.
+fn identity(scenario: &Scenario) -> String {
+    serde_json::to_string(scenario).unwrap_or_else(|_| scenario.name.clone())
 }
 
 /// The recorder and the metrics, fed by the loop together.
@@ -202,10 +218,15 @@ fn run_pbvs(
     sink: &Sink,
     trace: Option<Trace>,
     pacer: crate::live::Pacer,
-) -> Result<(PbvsMetrics, Option<PathBuf>), AppError> {
+) -> Result<(PbvsMetrics, Option<(PathBuf, bool)>), AppError> {
     let run_err = |e: String| AppError::Run(e);
-    let recording =
-        Recording::open(&scenario.name, sink, record::pbvs::blueprint(setup)).map_err(|e| run_err(e.to_string()))?;
+    let recording = Recording::open_identified(
+        &scenario.name,
+        &identity(scenario),
+        sink,
+        record::pbvs::blueprint(scenario, setup),
+    )
+    .map_err(|e| run_err(e.to_string()))?;
     let (lower, upper) = match &setup.start {
         crate::robot::RobotModel::Arm(a) => (a.arm().limits().lower().to_vec(), a.arm().limits().upper().to_vec()),
         crate::robot::RobotModel::FreeFlyer(_) => (Vec::new(), Vec::new()),
@@ -225,14 +246,8 @@ fn run_pbvs(
         scenario: scenario.name.clone(),
         runs: sinks.metrics.runs,
     };
-    let json = serde_json::to_string_pretty(&metrics).unwrap_or_default();
-    record::log_markdown(
-        &recording.rec,
-        "meta/metrics",
-        &format!("# Metrics\n\n```\n{}```\n\n```json\n{json}\n```\n", metrics.table()),
-    )
-    .map_err(|e| run_err(e.to_string()))?;
-    let path = recording.finish().map_err(|e| run_err(e.to_string()))?;
+    record::log_metrics_markdown(&recording.rec, &metrics.table(), &metrics).map_err(|e| run_err(e.to_string()))?;
+    let path = recording.finish_with_status().map_err(|e| run_err(e.to_string()))?;
     Ok((metrics, path))
 }
 
@@ -386,10 +401,14 @@ pub fn differences_table(metrics: &RunMetrics) -> String {
 }
 
 /// The paper's report: the scenario files, in order, and what each shows.
-pub const REPORT_SCENARIOS: [(&str, &str); 8] = [
+pub const REPORT_SCENARIOS: [(&str, &str); 9] = [
     (
         "paper_pose_estimation.json",
         "Figures 5–10: the pose along a camera path, truth against POSIT, the EKF and EPnP",
+    ),
+    (
+        "paper_pbvs_posit_epnp.json",
+        "Figures 11–16 as the paper draws them: POSIT and EPnP servoed from the same start with the same noise, overlaid against the desired pose",
     ),
     (
         "paper_pbvs_posit.json",
@@ -475,10 +494,19 @@ pub struct Report {
     pub runs: Vec<ReportRun>,
     /// The sweeps ([`REPORT_SWEEPS`]) with their summaries.
     pub sweeps: Vec<ReportSweep>,
+    /// The recordings left untouched because the run reproduced their content.
+    #[serde(skip)]
+    pub unchanged: Vec<String>,
 }
 
+/// The report's file of wall-clock timings, beside `report.json` and not tracked by
+/// git: timings change from run to run, results do not.
+pub const TIMINGS_FILE: &str = "timings.json";
+
 /// Run the paper's scenarios from `scenario_dir` into `out_dir`, write `report.json`
-/// and `README.md` there, and return the report. `progress` is told each scenario as
+/// (results only), `timings.json` (the same with the wall-clock timings) and
+/// `README.md` there, and return the report. A recording, `report.json` or `README.md`
+/// whose content the run reproduces is left untouched, so a clean checkout stays clean. `progress` is told each scenario as
 /// it starts (index, count, file name).
 pub fn report(
     scenario_dir: &std::path::Path,
@@ -491,6 +519,7 @@ pub fn report(
         figures: Vec::new(),
         runs: Vec::new(),
         sweeps: Vec::new(),
+        unchanged: Vec::new(),
     };
     let n = REPORT_SCENARIOS.len() + REPORT_SWEEPS.len();
     for (i, (file, shows)) in REPORT_SCENARIOS.iter().enumerate() {
@@ -498,7 +527,11 @@ pub fn report(
         let path = scenario_dir.join(file);
         let scenario = Scenario::load(&path).map_err(|e| AppError::Input(e.to_string()))?;
         let recording = format!("{}.rrd", scenario.name);
-        let (metrics, _) = run_scenario(&scenario, &Sink::Save(out_dir.join(&recording)))?;
+        let options = RunOptions::new(Sink::Save(out_dir.join(&recording)));
+        let (metrics, written) = run_scenario_with_status(&scenario, &options)?;
+        if written.is_some_and(|(_, unchanged)| unchanged) {
+            report.unchanged.push(recording.clone());
+        }
         if scenario.pose_estimation.is_some() {
             report.figures.extend(record::pose_estimation::figure_entries(
                 &scenario.estimators,
@@ -530,18 +563,64 @@ pub fn report(
         });
     }
     progress(n, n, "report.json");
-    let json = serde_json::to_string_pretty(&report).map_err(|e| AppError::Run(e.to_string()))?;
-    write_atomically(&out_dir.join("report.json"), format!("{json}\n").as_bytes())?;
-    write_atomically(&out_dir.join("README.md"), report_readme(&report).as_bytes())?;
+    let timings = serde_json::to_string_pretty(&report)
+        .map(|j| format!("{j}\n"))
+        .map_err(|e| AppError::Run(e.to_string()))?;
+    let results = without_timings(&timings)?;
+    write_if_changed(&out_dir.join("report.json"), results.as_bytes())?;
+    write_atomically(&out_dir.join(TIMINGS_FILE), timings.as_bytes())?;
+    write_if_changed(&out_dir.join("README.md"), report_readme(&report).as_bytes())?;
     Ok(report)
+}
+
+/// Pretty-printed JSON without its timing fields (`…time_us`), the other fields in
+/// their order (a `serde_json::Value` would sort them).
+fn without_timings(pretty: &str) -> Result<String, AppError> {
+    let is_timing = |line: &str| {
+        let t = line.trim_start();
+        t.starts_with('"') && t.split_once("\":").is_some_and(|(key, _)| key.ends_with("time_us"))
+    };
+    let mut kept: Vec<String> = Vec::new();
+    for line in pretty.lines() {
+        if is_timing(line) {
+            // the last field of its object: the one before loses its comma
+            if !line.trim_end().ends_with(',') {
+                if let Some(prev) = kept.last_mut() {
+                    if let Some(stripped) = prev.strip_suffix(',') {
+                        *prev = stripped.to_string();
+                    }
+                }
+            }
+            continue;
+        }
+        kept.push(line.to_string());
+    }
+    let out = kept.join("\n") + "\n";
+    // the same content as removing the fields from the parsed JSON, or an error
+    let parse = |text: &str| serde_json::from_str::<serde_json::Value>(text).map_err(|e| AppError::Run(e.to_string()));
+    let mut expected = parse(pretty)?;
+    record::strip_timings(&mut expected);
+    if parse(&out)? != expected {
+        return Err(AppError::Run("report.json: could not remove the timings".into()));
+    }
+    Ok(out)
+}
+
+/// Write a file unless it already holds exactly these bytes (atomically when it writes).
+pub fn write_if_changed(path: &std::path::Path, bytes: &[u8]) -> Result<(), AppError> {
+    if std::fs::read(path).is_ok_and(|old| old == bytes) {
+        return Ok(());
+    }
+    write_atomically(path, bytes)
 }
 
 /// The report folder's README: a table of figure, what it shows, file, view, key metrics.
 pub fn report_readme(report: &Report) -> String {
     let mut out = String::from(
-        "# vservo report recordings\n\nRegenerate with `vservo report` (this folder) and open a file with \
-         `rerun FILE.rrd` (viewer: `pip install rerun-sdk==0.36.3`). `report.json` indexes the same \
-         figures for programs.\n\n| figure | what it shows | file | view (entity origin) | key metrics |\n|---|---|---|---|---|\n",
+        "# vservo report recordings\n\nRegenerate with `vservo report` (this folder). See them in a browser \
+         with `vservo view` (all of them) or `vservo view FILE.rrd`, nothing to install; or with the native \
+         viewer, `rerun FILE.rrd` (`pip install rerun-sdk==0.36.3`). `report.json` indexes the same \
+         figures for programs; `timings.json` (not tracked) adds the wall-clock timings of the last run.\n\n| figure | what it shows | file | view (entity origin) | key metrics |\n|---|---|---|---|---|\n",
     );
     for f in &report.figures {
         let run = report.runs.iter().find(|r| r.recording == f.recording);
@@ -695,7 +774,9 @@ fn compare_values(path: &str, a: &serde_json::Value, b: &serde_json::Value, diff
             }
         }
         (Value::Object(x), Value::Object(y)) => {
-            for (k, v) in x {
+            // wall times are not results (and `report.json` no longer holds them)
+            let (x, y) = (without_timing_keys(x), without_timing_keys(y));
+            for (k, v) in &x {
                 match y.get(k) {
                     Some(w) => compare_values(&format!("{path}.{k}"), v, w, diffs),
                     None => diffs.push(format!("{path}.{k}: not in the committed report")),
@@ -716,6 +797,13 @@ fn compare_values(path: &str, a: &serde_json::Value, b: &serde_json::Value, diff
         (x, y) if x == y => {}
         (x, y) => diffs.push(format!("{path}: {x} now, {y} committed")),
     }
+}
+
+fn without_timing_keys(map: &serde_json::Map<String, serde_json::Value>) -> serde_json::Map<String, serde_json::Value> {
+    map.iter()
+        .filter(|(k, _)| !k.ends_with("time_us"))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect()
 }
 
 /// Write a file under a temporary name beside it and rename it when complete, so a
@@ -743,4 +831,44 @@ pub fn check_outputs(options: &RunOptions) -> Result<(), AppError> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timings_leave_report_json_and_the_order_of_the_rest_stays() {
+        let pretty = serde_json::to_string_pretty(&serde_json::json!({
+            "b": {"steps": 3, "median_time_us": 1.5},
+            "a": [{"median_step_time_us": 2, "x": 1}, {"y": [1, 2], "z_time_us": 0}]
+        }))
+        .unwrap();
+        let out = without_timings(&pretty).unwrap();
+        assert!(!out.contains("time_us"), "{out}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(
+            v,
+            serde_json::json!({"b": {"steps": 3}, "a": [{"x": 1}, {"y": [1, 2]}]})
+        );
+        // the fields keep their order (json! sorts keys: "a" before "b")
+        assert!(out.find("\"a\"").unwrap() < out.find("\"b\"").unwrap());
+        let struct_order = "{\n  \"z\": 1,\n  \"t_time_us\": 2,\n  \"a\": 3\n}";
+        assert_eq!(
+            without_timings(struct_order).unwrap(),
+            "{\n  \"z\": 1,\n  \"a\": 3\n}\n"
+        );
+    }
+
+    #[test]
+    fn comparing_reports_ignores_timings_present_on_one_side_only() {
+        let mut diffs = Vec::new();
+        let fresh = serde_json::json!({"runs": [{"steps": 51, "median_step_time_us": 7.0}]});
+        let committed = serde_json::json!({"runs": [{"steps": 51}]});
+        compare_values("", &fresh, &committed, &mut diffs);
+        assert!(diffs.is_empty(), "{diffs:?}");
+        let changed = serde_json::json!({"runs": [{"steps": 52}]});
+        compare_values("", &fresh, &changed, &mut diffs);
+        assert_eq!(diffs.len(), 1, "{diffs:?}");
+    }
 }

@@ -1,5 +1,6 @@
-//! Interactive use: pace a run at wall-clock speed ([`Pacer`]) and re-run a scenario
-//! each time its file is saved ([`watch`]).
+//! Interactive use: pace a run at wall-clock speed ([`Pacer`]), re-run a scenario
+//! each time its file is saved ([`watch`]), and serve recordings to a browser
+//! ([`view`], [`serve_run`]; Rerun's web viewer, `record::view`).
 //!
 //! Nothing here touches the simulation core: the pacer is called from the per-step
 //! plumbing in [`crate::app`], after a step is simulated and before it is recorded, so
@@ -229,6 +230,116 @@ fn interrupt_handler() -> Result<Arc<Interrupt>, AppError> {
         })
         .clone()
         .map_err(AppError::Run)
+}
+
+/// The flag Ctrl-C sets (it also stops a paced run at its next step): installs the
+/// handler and clears the flag.
+pub fn interrupt_flag() -> Result<Cancel, AppError> {
+    let interrupt = interrupt_handler()?;
+    interrupt.interrupted.store(false, Ordering::SeqCst);
+    interrupt.cancel.reset();
+    Ok(interrupt.cancel.clone())
+}
+
+/// Block until Ctrl-C; at once if it was pressed since [`interrupt_flag`].
+pub fn wait_for_interrupt() -> Result<(), AppError> {
+    let interrupt = interrupt_handler()?;
+    let (tx, rx) = mpsc::channel::<Event>();
+    *interrupt
+        .events
+        .lock()
+        .map_err(|_| AppError::Run("Ctrl-C handler poisoned".into()))? = Some(tx);
+    if !interrupt.interrupted.load(Ordering::SeqCst) {
+        // only the handler sends; it keeps its sender, so this waits for Ctrl-C
+        let _ = rx.recv();
+    }
+    if let Ok(mut events) = interrupt.events.lock() {
+        *events = None;
+    }
+    Ok(())
+}
+
+/// `vservo view`: serve Rerun's web viewer with these recordings, print its URL, and
+/// serve until Ctrl-C. Every file is read before anything starts: an unreadable one
+/// is bad input (exit code 2), as is a port in use.
+#[cfg(feature = "web")]
+pub fn view(files: &[PathBuf], config: &record::view::ServeConfig) -> Result<(), AppError> {
+    if files.is_empty() {
+        return Err(AppError::Input("no recordings to show".into()));
+    }
+    let mut recordings = Vec::with_capacity(files.len());
+    for file in files {
+        recordings.push(record::view::read_messages(file).map_err(AppError::Input)?);
+    }
+    let stop = interrupt_flag()?;
+    let server = record::view::shared(config).map_err(|e| AppError::Input(e.to_string()))?;
+    for messages in recordings {
+        server.send(messages);
+    }
+    drop(server);
+    println!(
+        "serving {} recording{} in Rerun's web viewer: {}",
+        files.len(),
+        if files.len() == 1 { "" } else { "s" },
+        config.viewer_url()
+    );
+    println!("(Ctrl-C to stop)");
+    if !stop.is_set() {
+        wait_for_interrupt()?;
+    }
+    record::view::stop_shared();
+    println!("stopped serving");
+    Ok(())
+}
+
+/// `vservo view` without feature `web`.
+#[cfg(not(feature = "web"))]
+pub fn view(_: &[PathBuf], _: &record::view::ServeConfig) -> Result<(), AppError> {
+    Err(AppError::Input(
+        "this vservo was built without feature `web` (no embedded web viewer); rebuild with default features".into(),
+    ))
+}
+
+/// Start the web viewer of `--serve` (a port in use is bad input) and say where it is.
+#[cfg(feature = "web")]
+pub fn start_serving(config: &record::view::ServeConfig) -> Result<(), AppError> {
+    record::view::shared(config).map_err(|e| AppError::Input(e.to_string()))?;
+    println!("serving Rerun's web viewer: {}", config.viewer_url());
+    Ok(())
+}
+
+/// `--serve` without feature `web`.
+#[cfg(not(feature = "web"))]
+pub fn start_serving(_: &record::view::ServeConfig) -> Result<(), AppError> {
+    view(&[], &record::view::ServeConfig::default()).map(|_| ())
+}
+
+/// `vservo run … --serve`: stream the run to the web viewer (started here), then keep
+/// serving it until Ctrl-C; Ctrl-C during the run stops the run and the server.
+pub fn serve_run(scenario: &Scenario, options: &RunOptions) -> Result<Option<app::RunMetrics>, AppError> {
+    let Sink::Serve(config) = &options.sink else {
+        return app::run_scenario_with(scenario, options).map(|(m, _)| Some(m));
+    };
+    start_serving(config)?;
+    let stop = interrupt_flag()?;
+    let mut options = options.clone();
+    options.cancel = Some(stop.clone());
+    let result = app::run_scenario_with(scenario, &options);
+    let metrics = match result {
+        Ok((metrics, _)) => Some(metrics),
+        Err(_) if stop.is_set() => None,
+        Err(e) => {
+            record::view::stop_shared();
+            return Err(e);
+        }
+    };
+    if metrics.is_some() {
+        println!("the run is in the browser; Ctrl-C to stop serving");
+        wait_for_interrupt()?;
+    }
+    record::view::stop_shared();
+    println!("stopped serving");
+    Ok(metrics)
 }
 
 /// The number after which the next recording of `stem` in `dir` is numbered.

@@ -1,13 +1,14 @@
 //! The `vservo` command line: parses options, loads a scenario, calls the library,
 //! reports errors as one line and a non-zero exit code (2 bad input, 1 failed run).
 
-use clap::{ArgGroup, Parser, Subcommand};
+use clap::{ArgGroup, Args, Parser, Subcommand};
 use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use vservo::app::{self, AppError};
 use vservo::estimate::Method;
 use vservo::live;
+use vservo::record::view::{ServeConfig, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT};
 use vservo::record::{Sink, DEFAULT_CONNECT_URL};
 use vservo::scenario::Scenario;
 
@@ -20,6 +21,30 @@ use vservo::scenario::Scenario;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// Where to serve Rerun's web viewer (`view`, `--serve`).
+#[derive(Args, Clone)]
+struct WebArgs {
+    /// The web viewer's HTTP port on 127.0.0.1.
+    #[arg(long, value_name = "PORT", default_value_t = DEFAULT_WEB_PORT)]
+    web_port: u16,
+    /// The port of the gRPC proxy the viewer reads the recordings from.
+    #[arg(long, value_name = "PORT", default_value_t = DEFAULT_GRPC_PORT)]
+    grpc_port: u16,
+    /// Do not open a browser; only print the URL.
+    #[arg(long)]
+    no_open: bool,
+}
+
+impl WebArgs {
+    fn config(&self) -> ServeConfig {
+        ServeConfig {
+            web_port: self.web_port,
+            grpc_port: self.grpc_port,
+            open_browser: !self.no_open,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -42,8 +67,14 @@ enum Command {
         /// Stream to a running Rerun viewer instead of saving a file.
         #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL, conflicts_with = "out")]
         connect: Option<String>,
-        /// Pace the run at wall-clock speed × FACTOR [default: 1 with --spawn or --connect,
-        /// off when saving a file; 0 turns it off].
+        /// Stream to Rerun's web viewer, served by vservo (open the printed URL), instead
+        /// of saving a file; serves until Ctrl-C.
+        #[arg(long, conflicts_with_all = ["out", "spawn", "connect"])]
+        serve: bool,
+        #[command(flatten)]
+        web: WebArgs,
+        /// Pace the run at wall-clock speed × FACTOR [default: 1 with --spawn, --connect
+        /// or --serve, off when saving a file; 0 turns it off].
         #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1", value_parser = live::parse_factor)]
         realtime: Option<f64>,
         /// Write a CSV trace, one row per step (columns in the README).
@@ -62,7 +93,7 @@ enum Command {
         (edit the gain in the file and save it: the new run plays in the viewer beside the earlier ones)\n  \
         vservo watch my_scenario.json --out-dir /tmp/runs\n  \
         (writes /tmp/runs/my_scenario-001.rrd, then -002.rrd, … one per save)",
-        group(ArgGroup::new("output").required(true).args(["spawn", "connect", "out_dir"]))
+        group(ArgGroup::new("output").required(true).args(["spawn", "connect", "serve", "out_dir"]))
     )]
     Watch {
         /// The scenario file (JSON).
@@ -70,14 +101,19 @@ enum Command {
         /// Start a Rerun viewer (or use the one running) and stream every run to it.
         #[arg(long)]
         spawn: bool,
+        /// Stream every run to Rerun's web viewer, served by vservo (open the printed URL).
+        #[arg(long)]
+        serve: bool,
+        #[command(flatten)]
+        web: WebArgs,
         /// Stream every run to a running Rerun viewer.
         #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
         connect: Option<String>,
         /// Save every run to DIR/<scenario file name>-001.rrd, -002.rrd, …
         #[arg(long, value_name = "DIR")]
         out_dir: Option<PathBuf>,
-        /// Pace each run at wall-clock speed × FACTOR [default: 1 with --spawn or
-        /// --connect, off with --out-dir; 0 turns it off].
+        /// Pace each run at wall-clock speed × FACTOR [default: 1 with --spawn,
+        /// --connect or --serve, off with --out-dir; 0 turns it off].
         #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1", value_parser = live::parse_factor)]
         realtime: Option<f64>,
         /// Override the scenario's seed.
@@ -156,6 +192,22 @@ enum Command {
         #[arg(long, value_name = "N")]
         trial: Option<u64>,
     },
+    /// Show recordings in a browser, with nothing to install: serves Rerun's web viewer
+    /// (embedded in vservo) with the files loaded, until Ctrl-C.
+    #[command(
+        after_help = "Example:\n  vservo view                 (the report's recordings, recordings/*.rrd)\n  \
+        vservo view recordings/paper_pbvs_posit_epnp.rrd --no-open\n  \
+        (prints http://127.0.0.1:9090/?url=…; open it in any browser)"
+    )]
+    View {
+        /// The recordings to show [default: those listed in RECORDINGS/report.json].
+        files: Vec<PathBuf>,
+        /// The report folder whose recordings are shown when no file is named.
+        #[arg(long, value_name = "DIR", default_value = "recordings")]
+        recordings: PathBuf,
+        #[command(flatten)]
+        web: WebArgs,
+    },
     /// Estimate a pose from your own 2-D–3-D correspondences; prints JSON.
     #[command(
         after_help = "Input: {\"camera\": {\"fx\": 600, \"fy\": 600, \"cx\": 640, \"cy\": 512}, \
@@ -208,6 +260,8 @@ fn execute(command: Command) -> Result<(), AppError> {
             metrics,
             spawn,
             connect,
+            serve,
+            web,
             realtime,
             trace,
             seed,
@@ -222,6 +276,8 @@ fn execute(command: Command) -> Result<(), AppError> {
             }
             let sink = if spawn {
                 Sink::Spawn
+            } else if serve {
+                Sink::Serve(web.config())
             } else if let Some(url) = connect {
                 Sink::Connect(url)
             } else {
@@ -237,6 +293,15 @@ fn execute(command: Command) -> Result<(), AppError> {
                 realtime,
                 cancel: None,
             };
+            if serve {
+                // streams, then serves until Ctrl-C (which may end the run early)
+                if let Some(run_metrics) = live::serve_run(&scenario, &options)? {
+                    if !quiet {
+                        print!("{}", run_metrics.table());
+                    }
+                }
+                return Ok(());
+            }
             let (run_metrics, written) = app::run_scenario_with(&scenario, &options)?;
             if !quiet {
                 print!("{}", run_metrics.table());
@@ -255,6 +320,8 @@ fn execute(command: Command) -> Result<(), AppError> {
         Command::Watch {
             scenario,
             spawn,
+            serve,
+            web,
             connect,
             out_dir,
             realtime,
@@ -263,20 +330,37 @@ fn execute(command: Command) -> Result<(), AppError> {
             quiet,
         } => {
             let output = match (spawn, connect, out_dir) {
+                _ if serve => live::WatchOutput::Stream(Sink::Serve(web.config())),
                 (true, _, _) => live::WatchOutput::Stream(Sink::Spawn),
                 (_, Some(url), _) => live::WatchOutput::Stream(Sink::Connect(url)),
                 (_, _, Some(dir)) => live::WatchOutput::OutDir(dir),
                 _ => return Err(AppError::Input("give --spawn, --connect or --out-dir".into())),
             };
             let streaming = matches!(output, live::WatchOutput::Stream(_));
-            live::watch(&live::WatchOptions {
+            if serve {
+                if !scenario.is_file() {
+                    return Err(AppError::Input(format!("{}: no such file", scenario.display())));
+                }
+                live::start_serving(&web.config())?;
+            }
+            let result = live::watch(&live::WatchOptions {
                 scenario,
                 output,
                 realtime: live::realtime_factor(realtime, streaming),
                 seed,
                 max_runs,
                 quiet,
-            })
+            });
+            vservo::record::view::stop_shared();
+            result
+        }
+        Command::View { files, recordings, web } => {
+            let files = if files.is_empty() {
+                vservo::record::view::report_recordings(&recordings).map_err(AppError::Input)?
+            } else {
+                files
+            };
+            live::view(&files, &web.config())
         }
         Command::Compare {
             scenario: path,
@@ -353,9 +437,12 @@ fn execute(command: Command) -> Result<(), AppError> {
                     print!("{}", run.metrics.table());
                 }
                 println!(
-                    "wrote {} recordings and {}",
+                    "{} recordings in {} ({} unchanged: the run reproduced their content), {} and {} (timings)",
                     report.runs.len(),
-                    out_dir.join("report.json").display()
+                    out_dir.display(),
+                    report.unchanged.len(),
+                    out_dir.join("report.json").display(),
+                    out_dir.join(app::TIMINGS_FILE).display()
                 );
             }
             if verify {

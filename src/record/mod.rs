@@ -9,12 +9,20 @@
 //!   TimeSeriesView with that origin is the paper's figure;
 //! - `meta/scenario`, `meta/metrics` the scenario and the run's summary, as text.
 //!
-//! Timelines: `step` (frame index) and `time` (simulated seconds).
+//! Timelines: `step` (frame index) and `time` (simulated seconds); no wall-clock
+//! `log_time`, so a saved recording holds nothing that changes from run to run.
+//!
+//! Each scenario's recordings have an application id of their own (`vservo-<name>`):
+//! the Rerun viewer keeps one active blueprint per application id, so recordings of
+//! different layouts can be open side by side (`vservo view`).
 
+pub mod blueprint;
+pub mod content;
 pub mod pbvs;
 pub mod pose_estimation;
 pub mod readback;
 pub mod sweep;
+pub mod view;
 
 use crate::estimate::Method;
 use crate::geometry::Pose;
@@ -32,10 +40,55 @@ pub enum Sink {
     Spawn,
     /// Stream to a running viewer at this gRPC URL.
     Connect(String),
+    /// Stream to Rerun's web viewer served by this process (feature `web`).
+    Serve(view::ServeConfig),
 }
 
-/// The application id of every vservo recording.
+/// The prefix of the application id of every vservo recording.
 pub const APP_ID: &str = "vservo";
+
+/// The application id of the recordings of a scenario (see the module's notes).
+pub fn app_id(name: &str) -> String {
+    format!("{APP_ID}-{name}")
+}
+
+/// A Rerun application id from a name (refused when empty).
+pub fn application_id(id: &str) -> Result<rerun::ApplicationId, RecordError> {
+    rerun::ApplicationId::try_new(id).map_err(|e| RecordError::InvalidName(format!("application id `{id}`: {e}")))
+}
+
+/// The layout a recording opens on: vservo's own blueprint (fixed ids, view
+/// properties), or one built with Rerun's `rerun::blueprint` builder.
+pub enum Layout {
+    /// Built with [`blueprint`].
+    Vservo(blueprint::Blueprint),
+    /// Built with `rerun::blueprint` (random ids, no view properties).
+    Rerun(rerun::blueprint::Blueprint),
+}
+
+impl From<blueprint::Blueprint> for Layout {
+    fn from(b: blueprint::Blueprint) -> Layout {
+        Layout::Vservo(b)
+    }
+}
+
+impl From<rerun::blueprint::Blueprint> for Layout {
+    fn from(b: rerun::blueprint::Blueprint) -> Layout {
+        Layout::Rerun(b)
+    }
+}
+
+/// The fixed recording id of a saved recording named `name` made from `identity`
+/// (e.g. the scenario's JSON): the same inputs give the same id, different ones a
+/// different id (so two runs opened together in a viewer stay two recordings).
+pub fn recording_id(name: &str, identity: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in identity.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{name}-{h:016x}")
+}
 
 /// How long the end of a live stream waits for the viewer to take the data.
 pub const STREAM_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
@@ -75,6 +128,12 @@ pub enum RecordError {
     /// Nothing listens at the viewer URL given to `--connect`.
     #[error("{0}")]
     Unreachable(String),
+    /// A port to serve the web viewer on is taken (bad input: exit code 2).
+    #[error("{0}")]
+    PortInUse(String),
+    /// A name Rerun refuses as an id.
+    #[error("{0}")]
+    InvalidName(String),
 }
 
 impl From<RecordError> for String {
@@ -86,12 +145,38 @@ impl From<RecordError> for String {
 pub use crate::files::temporary_path;
 
 impl Recording {
-    /// Open a recording named `name` (the scenario's name) with a blueprint.
-    pub fn open(name: &str, sink: &Sink, blueprint: rerun::blueprint::Blueprint) -> Result<Recording, RecordError> {
-        let builder = rerun::RecordingStreamBuilder::new(APP_ID)
-            .recording_name(name)
-            .with_blueprint(blueprint);
-        match sink {
+    /// Open a recording named `name` (the scenario's name) with a layout.
+    pub fn open(name: &str, sink: &Sink, layout: impl Into<Layout>) -> Result<Recording, RecordError> {
+        Recording::open_identified(name, name, sink, layout)
+    }
+
+    /// [`Recording::open`] for a recording made from `identity` (the scenario's JSON):
+    /// a saved recording gets the fixed id [`recording_id`]`(name, identity)`, so the
+    /// same run writes the same content; a streamed one a random id (each run of a
+    /// watch is a new recording in the viewer).
+    pub fn open_identified(
+        name: &str,
+        identity: &str,
+        sink: &Sink,
+        layout: impl Into<Layout>,
+    ) -> Result<Recording, RecordError> {
+        let app = app_id(name);
+        let mut builder = rerun::RecordingStreamBuilder::new(application_id(&app)?).recording_name(name);
+        let fixed_id = matches!(sink, Sink::Save(_)).then(|| recording_id(name, identity));
+        if let Some(id) = &fixed_id {
+            // no recording properties (they hold the wall-clock start time); the name
+            // is sent below
+            builder = builder.recording_id(id.as_str());
+        }
+        let layout = layout.into();
+        let ours = match layout {
+            Layout::Rerun(b) => {
+                builder = builder.with_blueprint(b);
+                None
+            }
+            Layout::Vservo(b) => Some(b),
+        };
+        let (rec, file) = match sink {
             Sink::Save(path) => {
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                     std::fs::create_dir_all(dir).map_err(|source| RecordError::Io {
@@ -107,28 +192,44 @@ impl Recording {
                 })?;
                 let guard = crate::files::PartFile::new(tmp.clone());
                 let rec = builder.save(&tmp)?;
-                Ok(Recording {
-                    rec,
-                    file: Some((path.clone(), guard)),
-                })
+                (rec, Some((path.clone(), guard)))
             }
             Sink::Spawn => {
                 if !viewer_on_path() {
                     return Err(RecordError::NoViewer("no `rerun` executable on PATH".into()));
                 }
                 let rec = builder.spawn().map_err(|e| RecordError::NoViewer(e.to_string()))?;
-                Ok(Recording { rec, file: None })
+                (rec, None)
             }
             Sink::Connect(url) => {
                 check_viewer_reachable(url)?;
-                let rec = builder.connect_grpc_opts(url.clone())?;
-                Ok(Recording { rec, file: None })
+                (builder.connect_grpc_opts(url.clone())?, None)
             }
+            Sink::Serve(config) => (open_served(builder, config)?, None),
+        };
+        rec.set_log_time_enabled(false);
+        if let Some(b) = ours {
+            let recording = rec
+                .store_info()
+                .map(|i| i.store_id.recording_id().to_string())
+                .unwrap_or_else(|| name.to_string());
+            b.send(&rec, &app, &format!("{recording}-blueprint"))?;
         }
+        if fixed_id.is_some() {
+            rec.send_recording_name(name)?;
+        }
+        Ok(Recording { rec, file })
     }
 
     /// Flush everything and, when saving, move the complete file to its final name.
     pub fn finish(self) -> Result<Option<PathBuf>, RecordError> {
+        Ok(self.finish_with_status()?.map(|(path, _)| path))
+    }
+
+    /// [`Recording::finish`], also telling whether a saved file was left as it was:
+    /// when the file already holds the same content ([`content`]), the new one is
+    /// dropped and the old one kept untouched (`true`).
+    pub fn finish_with_status(self) -> Result<Option<(PathBuf, bool)>, RecordError> {
         if self.file.is_some() {
             self.rec
                 .flush_blocking()
@@ -142,15 +243,36 @@ impl Recording {
         let Recording { rec, file } = self;
         drop(rec);
         if let Some((path, tmp)) = file {
+            if path.is_file() && content::same_content(tmp.path(), &path).unwrap_or(false) {
+                // `tmp` is removed when dropped
+                return Ok(Some((path, true)));
+            }
             std::fs::rename(tmp.path(), &path).map_err(|source| RecordError::Io {
                 path: path.display().to_string(),
                 source,
             })?;
             tmp.keep();
-            return Ok(Some(path));
+            return Ok(Some((path, false)));
         }
         Ok(None)
     }
+}
+
+/// A stream into this process's web viewer (the shared server of `--serve`).
+#[cfg(feature = "web")]
+fn open_served(
+    builder: rerun::RecordingStreamBuilder,
+    config: &view::ServeConfig,
+) -> Result<RecordingStream, RecordError> {
+    let server = view::shared(config)?;
+    Ok(builder.set_sinks(vec![server.sink()])?)
+}
+
+#[cfg(not(feature = "web"))]
+fn open_served(_: rerun::RecordingStreamBuilder, _: &view::ServeConfig) -> Result<RecordingStream, RecordError> {
+    Err(RecordError::NoViewer(
+        "this vservo was built without feature `web` (no embedded web viewer)".into(),
+    ))
 }
 
 /// Fail fast, with the URL, when nothing listens at a viewer's address (the SDK would
@@ -345,4 +467,118 @@ pub fn log_scenario(rec: &RecordingStream, scenario: &crate::scenario::Scenario)
             scenario.name, scenario.description
         ),
     )
+}
+
+/// Log a run's summary at `meta/metrics`: its table and its JSON, without the
+/// wall-clock timings (columns and fields in µs), which change from run to run and
+/// are not results (the terminal and `vservo report`'s `timings.json` have them).
+pub fn log_metrics_markdown(
+    rec: &RecordingStream,
+    table: &str,
+    metrics: &impl serde::Serialize,
+) -> Result<(), RecordError> {
+    let mut json = serde_json::to_value(metrics).unwrap_or_default();
+    strip_timings(&mut json);
+    let json = serde_json::to_string_pretty(&json).unwrap_or_default();
+    log_markdown(
+        rec,
+        "meta/metrics",
+        &format!(
+            "# Metrics\n\n```\n{}```\n\n```json\n{json}\n```\n",
+            without_timing_columns(table)
+        ),
+    )
+}
+
+/// Remove every field whose name ends in `time_us` (wall-clock timings), recursively.
+pub fn strip_timings(value: &mut serde_json::Value) {
+    match value {
+        serde_json::Value::Object(map) => {
+            map.retain(|k, _| !k.ends_with("time_us"));
+            map.values_mut().for_each(strip_timings);
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(strip_timings),
+        _ => {}
+    }
+}
+
+/// A fixed-width table without its timing columns: every column whose header holds
+/// `µs` (a header cell and its values share the same character range).
+pub fn without_timing_columns(table: &str) -> String {
+    let lines: Vec<Vec<char>> = table.lines().map(|l| l.chars().collect()).collect();
+    let Some(header) = lines.iter().position(|l| l.iter().collect::<String>().contains("µs")) else {
+        return table.to_string();
+    };
+    // the header's cells: maximal runs of non-blank text, words joined by one space
+    let h = &lines[header];
+    let mut cells: Vec<(usize, usize)> = Vec::new();
+    let mut i = 0;
+    while i < h.len() {
+        if h[i] == ' ' {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < h.len() && !(h[i] == ' ' && h.get(i + 1).is_none_or(|c| *c == ' ')) {
+            i += 1;
+        }
+        cells.push((start, i));
+    }
+    // each timing column spans from the end of the cell before it to its own end
+    let mut cut: Vec<(usize, usize)> = Vec::new();
+    for (k, &(start, end)) in cells.iter().enumerate() {
+        if h[start..end].iter().collect::<String>().contains("µs") {
+            let from = if k == 0 { 0 } else { cells[k - 1].1 };
+            cut.push((from, end));
+        }
+    }
+    let mut out = String::new();
+    for (n, line) in lines.iter().enumerate() {
+        let keep: String = if n < header {
+            line.iter().collect()
+        } else {
+            line.iter()
+                .enumerate()
+                .filter(|(i, _)| !cut.iter().any(|(a, b)| (*a..*b).contains(i)))
+                .map(|(_, c)| *c)
+                .collect()
+        };
+        out.push_str(keep.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timing_columns_and_fields_are_removed_and_nothing_else() {
+        let table = "run — PBVS\n\
+                     run        steps   time s   step µs  min feat\n\
+                     epnp          51     2.04      7.35         8\n\
+                     posit         71     2.84     11.20         8\n";
+        let out = without_timing_columns(table);
+        assert_eq!(
+            out,
+            "run — PBVS\n\
+             run        steps   time s  min feat\n\
+             epnp          51     2.04         8\n\
+             posit         71     2.84         8\n"
+        );
+        // a table without timings is unchanged
+        assert_eq!(without_timing_columns("a  b\n1  2\n"), "a  b\n1  2\n");
+        let mut v = serde_json::json!({"runs": [{"steps": 51, "median_step_time_us": 7.3}], "median_time_us": 1});
+        strip_timings(&mut v);
+        assert_eq!(v, serde_json::json!({"runs": [{"steps": 51}]}));
+    }
+
+    #[test]
+    fn recording_ids_follow_their_identity() {
+        assert_eq!(recording_id("a", "{}"), recording_id("a", "{}"));
+        assert_ne!(recording_id("a", "{}"), recording_id("a", "{ }"));
+        assert!(recording_id("paper", "x").starts_with("paper-"));
+        assert_eq!(app_id("paper_pbvs_epnp"), "vservo-paper_pbvs_epnp");
+    }
 }

@@ -6,6 +6,10 @@
 //! last link through the mount, `world/<run>/links` draws the links between joint
 //! origins, and `plots/<figure>/<run>` holds the run's series beside `…/desired`.
 
+use super::blueprint::{
+    Blueprint, Eye, Grid, Horizontal, Legend, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TimeSeriesView,
+    Vertical,
+};
 use super::pose_estimation::FigureEntry;
 use super::{
     log_pinhole, log_scalar, log_scenario, log_series_style, log_target, method_color, pixels_f32, set_time, transform,
@@ -14,10 +18,6 @@ use super::{
 use crate::geometry::{pose_distance, vector_from_pose, Pose};
 use crate::scenario::Scenario;
 use crate::sim::pbvs::{PbvsRunEnd, PbvsRunStart, PbvsSetup, PbvsStep, PoseSource};
-use rerun::blueprint::{
-    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView, Tabs, TextDocumentView,
-    TimePanel, TimeSeriesView, Vertical,
-};
 use rerun::RecordingStream;
 
 /// Figures 11–16: number, component, entity name, title.
@@ -135,12 +135,56 @@ pub fn figure_entries(setup: &PbvsSetup, recording: &str) -> Vec<FigureEntry> {
     super::figure_entries_of(&FIGURES, "desired", &runs, recording)
 }
 
+/// What the 3-D view must show: the arm at its start and desired configurations (every
+/// link frame), the camera at both, and the target's points, in the base frame.
+pub fn scene_points(scenario: &Scenario, setup: &PbvsSetup) -> Vec<[f64; 3]> {
+    let mut points: Vec<nalgebra::Point3<f64>> = Vec::new();
+    for robot in [&setup.start, &setup.desired] {
+        let frames = robot.link_frames();
+        points.extend(frames.iter().map(|f| nalgebra::Point3::from(f.translation.vector)));
+        let camera = robot.base_from_flange() * setup.flange_from_camera;
+        points.push(nalgebra::Point3::from(camera.translation.vector));
+    }
+    points.extend(scenario.target().points3().iter().map(|p| setup.base_from_target * p));
+    points.iter().map(|p| [p.x, p.y, p.z]).collect()
+}
+
+/// The 3-D view's eye: the whole arm, the cube and the camera's path in view, seen
+/// from the front-right and above (the arm swings in the base's x–z plane).
+pub fn scene_eye(scenario: &Scenario, setup: &PbvsSetup) -> Option<Eye> {
+    Eye::framing(
+        &scene_points(scenario, setup),
+        [0.55, -1.0, 0.55],
+        [0.0, 0.0, 1.0],
+        super::blueprint::VIEWER_FOV_Y_DEG,
+        super::blueprint::SCENE_VIEW_ASPECT,
+        // room for the link frames' axes and the links' thickness
+        1.2,
+    )
+}
+
+/// The 3-D view of the scene, rooted at `/world`, on the eye [`scene_eye`] frames.
+fn scene_view(scenario: &Scenario, setup: &PbvsSetup, name: &str) -> Spatial3DView {
+    let view = Spatial3DView::new(name).with_origin("/world");
+    match scene_eye(scenario, setup) {
+        Some(eye) => view.with_eye(eye),
+        None => view,
+    }
+}
+
 /// The blueprint: scene and image(s) beside Figures 11–16; the arm; the errors; the scenario.
-pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
+pub fn blueprint(scenario: &Scenario, setup: &PbvsSetup) -> Blueprint {
     let links = setup.link_count();
+    let [width, height] = scenario.camera.size();
     let figures: Vec<_> = FIGURES
         .iter()
-        .map(|&(_, _, e, t)| TimeSeriesView::new(t).with_origin(format!("/plots/{e}")).into())
+        .enumerate()
+        .map(|(i, &(_, _, e, t))| {
+            TimeSeriesView::new(t)
+                .with_origin(format!("/plots/{e}"))
+                .with_legend(if i == 0 { Legend::RightTop } else { Legend::Hidden })
+                .into()
+        })
         .collect();
     let images: Vec<_> = setup
         .runs
@@ -148,25 +192,21 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
         .map(|r| {
             Spatial2DView::new(format!("Camera image — {} (px)", r.name))
                 .with_origin(format!("/{}/image", camera_path(&r.name, links)))
+                .showing_image(width, height, 0.03)
                 .into()
         })
         .collect();
-    let image_block: rerun::blueprint::ContainerLike = if images.len() == 1 {
+    let image_block: super::blueprint::ContainerLike = if images.len() == 1 {
         Vertical::new(images).into()
     } else {
         Tabs::new(images).into()
     };
-    let scene = Vertical::new([
-        Spatial3DView::new("3-D scene (robot base frame)")
-            .with_origin("/world")
-            .into(),
-        image_block,
-    ]);
+    let scene = Vertical::new([scene_view(scenario, setup, "3-D scene (robot base frame)").into(), image_block]);
     let main = Horizontal::new([scene.into(), Grid::new(figures).with_grid_columns(2).into()])
         .with_column_shares([1.0, 1.6])
         .with_name("Figures 11–16");
     let joints = setup.start.joint_positions().len();
-    let mut arm_views: Vec<rerun::blueprint::ContainerLike> = (1..=joints)
+    let mut arm_views: Vec<super::blueprint::ContainerLike> = (1..=joints)
         .map(|j| {
             TimeSeriesView::new(format!("J{j} angle (deg, controller)"))
                 .with_origin(format!("/plots/joints/J{j}"))
@@ -187,10 +227,10 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
         TextDocumentView::new("Metrics").with_origin("/meta/metrics").into(),
     ])
     .with_name("Scenario and metrics");
-    let mut tabs: Vec<rerun::blueprint::ContainerLike> = Vec::new();
-    if let Some(laws) = servo_laws_tab(setup, links) {
+    let mut tabs: Vec<super::blueprint::ContainerLike> = Vec::new();
+    if let Some(laws) = servo_laws_tab(scenario, setup, links) {
         tabs.push(laws);
-    } else if let Some(estimation) = estimation_tab(setup, links) {
+    } else if let Some(estimation) = estimation_tab(scenario, setup, links) {
         tabs.push(estimation);
     }
     tabs.push(main.into());
@@ -204,11 +244,7 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
     }
     tabs.push(Grid::new(errors).with_grid_columns(4).with_name("Errors").into());
     tabs.push(about.into());
-    Blueprint::new(Tabs::new(tabs))
-        .with_auto_views(false)
-        .with_blueprint_panel(BlueprintPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_time_panel(TimePanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
+    Blueprint::new(Tabs::new(tabs)).following("time")
 }
 
 /// When the runs servo with more than one law, the tab the recording opens on: the 3-D
@@ -216,28 +252,28 @@ pub fn blueprint(setup: &PbvsSetup) -> Blueprint {
 /// desired ones) beside the camera's depth to the target (Fig. 13: IBVS's retreat), the
 /// features' closest approach to the image border (PBVS's excursion), the image error
 /// and the control error.
-fn servo_laws_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::ContainerLike> {
+fn servo_laws_tab(scenario: &Scenario, setup: &PbvsSetup, links: usize) -> Option<super::blueprint::ContainerLike> {
+    let [width, height] = scenario.camera.size();
     let first = setup.runs.first()?.law;
     if setup.runs.iter().all(|r| r.law == first) {
         return None;
     }
-    let images: Vec<rerun::blueprint::ContainerLike> = setup
+    let images: Vec<super::blueprint::ContainerLike> = setup
         .runs
         .iter()
         .map(|r| {
             Spatial2DView::new(format!("{} — camera image (px)", r.name))
                 .with_origin(format!("/{}/image", camera_path(&r.name, links)))
+                .showing_image(width, height, 0.03)
                 .into()
         })
         .collect();
     let columns = if images.len() > 4 { 3 } else { 2 };
     let scene = Vertical::new([
-        Spatial3DView::new("3-D scene: the cameras' paths (robot base frame)")
-            .with_origin("/world")
-            .into(),
+        scene_view(scenario, setup, "3-D scene: the cameras' paths (robot base frame)").into(),
         Grid::new(images).with_grid_columns(columns).into(),
     ]);
-    let mut plots: Vec<rerun::blueprint::ContainerLike> =
+    let mut plots: Vec<super::blueprint::ContainerLike> =
         vec![TimeSeriesView::new("Depth of the target Z (m): the camera's retreat")
             .with_origin("/plots/fig13_z")
             .into()];
@@ -262,26 +298,26 @@ fn servo_laws_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::C
 /// When the runs differ in latency or in the EKF's control input, the tab the recording
 /// opens on: the scene and images beside the estimation error (how well each estimator
 /// tracks the moving camera) and the true error.
-fn estimation_tab(setup: &PbvsSetup, links: usize) -> Option<rerun::blueprint::ContainerLike> {
+fn estimation_tab(scenario: &Scenario, setup: &PbvsSetup, links: usize) -> Option<super::blueprint::ContainerLike> {
+    let [width, height] = scenario.camera.size();
     if !setup.runs.iter().any(|r| r.latency_frames > 0 || r.control_input) {
         return None;
     }
-    let images: Vec<rerun::blueprint::ContainerLike> = setup
+    let images: Vec<super::blueprint::ContainerLike> = setup
         .runs
         .iter()
         .map(|r| {
             Spatial2DView::new(format!("{} — camera image (px)", r.name))
                 .with_origin(format!("/{}/image", camera_path(&r.name, links)))
+                .showing_image(width, height, 0.03)
                 .into()
         })
         .collect();
     let scene = Vertical::new([
-        Spatial3DView::new("3-D scene (robot base frame)")
-            .with_origin("/world")
-            .into(),
+        scene_view(scenario, setup, "3-D scene (robot base frame)").into(),
         Tabs::new(images).into(),
     ]);
-    let plots: Vec<rerun::blueprint::ContainerLike> = [
+    let plots: Vec<super::blueprint::ContainerLike> = [
         ("estimation_error/rotation_deg", "Estimation error θ (deg)"),
         ("estimation_error/translation_mm", "Estimation error ‖t‖ (mm)"),
         ("true_error/rotation_deg", "True flange error θ (deg)"),

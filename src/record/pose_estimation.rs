@@ -1,8 +1,12 @@
 //! Recording of the pose-estimation experiment: the paper's Figures 5–10 and more.
 
+use super::blueprint::{
+    Blueprint, Eye, Grid, Horizontal, Legend, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TextLogView,
+    TimeSeriesView, Vertical,
+};
 use super::{
-    log_markdown, log_pinhole, log_scalar, log_scenario, log_series_style, log_target, method_color, pixels_f32,
-    set_time, transform, RecordError, TRUTH_COLOR,
+    log_pinhole, log_scalar, log_scenario, log_series_style, log_target, method_color, pixels_f32, set_time, transform,
+    RecordError, TRUTH_COLOR,
 };
 use crate::estimate::Method;
 use crate::geometry::{pose_vector_error, vector_from_pose};
@@ -10,10 +14,6 @@ use crate::scenario::Scenario;
 use crate::sim::metrics::report_scale;
 use crate::sim::pose_estimation::PoseStep;
 use crate::target::Target;
-use rerun::blueprint::{
-    Blueprint, BlueprintPanel, Grid, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView, Tabs, TextDocumentView,
-    TextLogView, TimePanel, TimeSeriesView, Vertical,
-};
 use rerun::RecordingStream;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -68,14 +68,52 @@ pub fn figure_entries(methods: &[Method], recording: &str) -> Vec<FigureEntry> {
     super::figure_entries_of(&FIGURES, "truth", &names, recording)
 }
 
+/// The camera's positions along the scenario's path, in the target frame (empty
+/// without a pose-estimation section).
+pub fn camera_positions(scenario: &Scenario) -> Vec<[f64; 3]> {
+    let Some(spec) = &scenario.pose_estimation else {
+        return Vec::new();
+    };
+    (0..scenario.pose_estimation_steps())
+        .map(|i| {
+            let p = spec
+                .path
+                .camera_from_target(i as f64 * scenario.period)
+                .inverse()
+                .translation
+                .vector;
+            [p.x, p.y, p.z]
+        })
+        .collect()
+}
+
+/// The 3-D view's eye: the camera's whole path and the cube in view, seen from the
+/// side and above (the target frame is x right, y down, z away from the camera).
+pub fn scene_eye(scenario: &Scenario) -> Option<Eye> {
+    let mut points = camera_positions(scenario);
+    points.extend(scenario.target().points3().iter().map(|p| [p.x, p.y, p.z]));
+    Eye::framing(
+        &points,
+        [1.0, -0.7, -0.45],
+        [0.0, -1.0, 0.0],
+        super::blueprint::VIEWER_FOV_Y_DEG,
+        super::blueprint::SCENE_VIEW_ASPECT,
+        // room for the camera's frustum and the cube's labels
+        1.12,
+    )
+}
+
 /// The blueprint: 3-D scene and camera image beside the six figures; errors and the
 /// scenario in further tabs.
-pub fn blueprint() -> Blueprint {
+pub fn blueprint(scenario: &Scenario) -> Blueprint {
+    let [width, height] = scenario.camera.size();
     let figures: Vec<_> = FIGURES
         .iter()
-        .map(|&(_, _, entity, title)| {
+        .enumerate()
+        .map(|(i, &(_, _, entity, title))| {
             TimeSeriesView::new(title)
                 .with_origin(format!("/plots/{entity}"))
+                .with_legend(if i == 0 { Legend::RightTop } else { Legend::Hidden })
                 .into()
         })
         .collect();
@@ -87,12 +125,15 @@ pub fn blueprint() -> Blueprint {
                 .into()
         })
         .collect();
+    let mut scene_view = Spatial3DView::new("3-D scene (target frame)").with_origin("/world");
+    if let Some(eye) = scene_eye(scenario) {
+        scene_view = scene_view.with_eye(eye);
+    }
     let scene = Vertical::new([
-        Spatial3DView::new("3-D scene (target frame)")
-            .with_origin("/world")
-            .into(),
+        scene_view.into(),
         Spatial2DView::new("Camera image (px)")
             .with_origin("/world/camera/image")
+            .showing_image(width, height, 0.03)
             .into(),
     ]);
     let main = Horizontal::new([scene.into(), Grid::new(figures).with_grid_columns(2).into()])
@@ -105,11 +146,7 @@ pub fn blueprint() -> Blueprint {
         TextLogView::new("Estimator failures").with_origin("/log").into(),
     ])
     .with_name("Scenario and metrics");
-    Blueprint::new(Tabs::new([main.into(), error_tab.into(), about.into()]))
-        .with_auto_views(false)
-        .with_blueprint_panel(BlueprintPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_time_panel(TimePanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
+    Blueprint::new(Tabs::new([main.into(), error_tab.into(), about.into()])).following("time")
 }
 
 /// Log what does not change: coordinates, the target, the camera model, series styles,
@@ -135,18 +172,8 @@ pub fn log_static(rec: &RecordingStream, scenario: &Scenario) -> Result<(), Reco
         log_target(rec, &format!("world/estimates/{m}"), &target, c, 0.001, false)?;
     }
     // the camera's whole path, known in advance from the scenario
-    if let Some(spec) = &scenario.pose_estimation {
-        let positions: Vec<[f32; 3]> = (0..scenario.pose_estimation_steps())
-            .map(|i| {
-                let p = spec
-                    .path
-                    .camera_from_target(i as f64 * scenario.period)
-                    .inverse()
-                    .translation
-                    .vector;
-                [p.x as f32, p.y as f32, p.z as f32]
-            })
-            .collect();
+    let positions: Vec<[f32; 3]> = camera_positions(scenario).iter().map(|p| p.map(|x| x as f32)).collect();
+    if !positions.is_empty() {
         rec.log_static(
             "world/camera_path",
             &rerun::LineStrips3D::new([positions])
@@ -259,10 +286,5 @@ pub fn log_metrics(
     rec: &RecordingStream,
     metrics: &crate::sim::metrics::PoseEstimationMetrics,
 ) -> Result<(), RecordError> {
-    let json = serde_json::to_string_pretty(metrics).unwrap_or_default();
-    log_markdown(
-        rec,
-        "meta/metrics",
-        &format!("# Metrics\n\n```\n{}```\n\n```json\n{json}\n```\n", metrics.table()),
-    )
+    super::log_metrics_markdown(rec, &metrics.table(), metrics)
 }
