@@ -504,7 +504,8 @@ pub struct Report {
 pub const TIMINGS_FILE: &str = "timings.json";
 
 /// Run the paper's scenarios from `scenario_dir` into `out_dir`, write `report.json`
-/// (results only), `timings.json` (the same with the wall-clock timings) and
+/// (results only), `timings.json` (the same with the wall-clock timings, and how each
+/// sweep ran) and
 /// `README.md` there, and return the report. A recording, `report.json` or `README.md`
 /// whose content the run reproduces is left untouched, so a clean checkout stays clean. `progress` is told each scenario as
 /// it starts (index, count, file name).
@@ -549,11 +550,14 @@ pub fn report(
             metrics,
         });
     }
+    let mut sweep_runs = Vec::new();
     for (i, (file, shows)) in REPORT_SWEEPS.iter().enumerate() {
         progress(REPORT_SCENARIOS.len() + i, n, file);
         let sweep = sweep::load(&scenario_dir.join(file))?;
         let name = sweep.spec.name.clone();
-        let out = sweep::run_sweep(&sweep, &out_dir.join(&name), None, &mut |_, _| {})?;
+        // summary.json without the run's wall times, which go to timings.json
+        let out = sweep::run_sweep_with(&sweep, &out_dir.join(&name), None, &mut |_, _| {}, false)?;
+        sweep_runs.push((format!("scenarios/{file}"), out.info));
         report.sweeps.push(ReportSweep {
             sweep: format!("scenarios/{file}"),
             shows: shows.to_string(),
@@ -563,10 +567,19 @@ pub fn report(
         });
     }
     progress(n, n, "report.json");
-    let timings = serde_json::to_string_pretty(&report)
+    let full = serde_json::to_string_pretty(&report)
         .map(|j| format!("{j}\n"))
         .map_err(|e| AppError::Run(e.to_string()))?;
-    let results = without_timings(&timings)?;
+    let results = without_timings(&full)?;
+    let timings = serde_json::to_string_pretty(&serde_json::json!({
+        "report": serde_json::to_value(&report).map_err(|e| AppError::Run(e.to_string()))?,
+        "sweep_runs": sweep_runs
+            .iter()
+            .map(|(sweep, run)| serde_json::json!({ "sweep": sweep, "run": run }))
+            .collect::<Vec<_>>(),
+    }))
+    .map(|j| format!("{j}\n"))
+    .map_err(|e| AppError::Run(e.to_string()))?;
     write_if_changed(&out_dir.join("report.json"), results.as_bytes())?;
     write_atomically(&out_dir.join(TIMINGS_FILE), timings.as_bytes())?;
     write_if_changed(&out_dir.join("README.md"), report_readme(&report).as_bytes())?;

@@ -62,6 +62,19 @@ pub fn run_sweep(
     threads: Option<usize>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<SweepOutput, AppError> {
+    run_sweep_with(sweep, out_dir, threads, progress, true)
+}
+
+/// [`run_sweep`]; with `run_info` false, `summary.json` holds the results only (not
+/// how the run went: threads, wall times), and is left untouched when it already holds
+/// them: what `vservo report` writes into a tracked folder.
+pub fn run_sweep_with(
+    sweep: &Sweep,
+    out_dir: &Path,
+    threads: Option<usize>,
+    progress: &mut dyn FnMut(u64, u64),
+    run_info: bool,
+) -> Result<SweepOutput, AppError> {
     if threads == Some(0) {
         return Err(AppError::Input("--threads: expected at least 1".into()));
     }
@@ -106,12 +119,17 @@ pub fn run_sweep(
         core_time_per_step_us: (steps_simulated > 0)
             .then(|| wall_time_s * threads_used as f64 / steps_simulated as f64 * 1e6),
     };
-    let json = serde_json::to_string_pretty(&SummaryFile {
-        summary: &summary,
-        run: &info,
-    })
-    .map_err(|e| AppError::Run(e.to_string()))?;
-    super::write_atomically(&summary_json, format!("{json}\n").as_bytes())?;
+    if run_info {
+        let json = serde_json::to_string_pretty(&SummaryFile {
+            summary: &summary,
+            run: &info,
+        })
+        .map_err(|e| AppError::Run(e.to_string()))?;
+        super::write_atomically(&summary_json, format!("{json}\n").as_bytes())?;
+    } else {
+        let json = serde_json::to_string_pretty(&summary).map_err(|e| AppError::Run(e.to_string()))?;
+        super::write_if_changed(&summary_json, format!("{json}\n").as_bytes())?;
+    }
     record::sweep::record(sweep, &summary, &summary.table(), &Sink::Save(recording.clone()))
         .map_err(|e| AppError::Run(e.to_string()))?;
     Ok(SweepOutput {

@@ -142,6 +142,11 @@ view_type!(
     TextLogView,
     "TextLog"
 );
+view_type!(
+    /// A bar chart.
+    BarChartView,
+    "BarChart"
+);
 
 impl Spatial3DView {
     /// Open on this eye (an orbital eye around its look target).
@@ -435,7 +440,7 @@ pub struct Blueprint {
     root: Container,
     auto_views: bool,
     panels_collapsed: bool,
-    timeline: Option<(String, PlayState)>,
+    timeline: Option<(String, Option<PlayState>)>,
 }
 
 impl Blueprint {
@@ -470,7 +475,13 @@ impl Blueprint {
     /// Open on `timeline`, the clock following the latest data: a file opens on its
     /// last step (the whole trails drawn), a live stream follows the run.
     pub fn following(mut self, timeline: &str) -> Blueprint {
-        self.timeline = Some((timeline.to_string(), PlayState::Following));
+        self.timeline = Some((timeline.to_string(), Some(PlayState::Following)));
+        self
+    }
+
+    /// Open on `timeline`, the clock as the viewer chooses.
+    pub fn on_timeline(mut self, timeline: &str) -> Blueprint {
+        self.timeline = Some((timeline.to_string(), None));
         self
     }
 
@@ -519,9 +530,10 @@ impl Blueprint {
         rec.log("selection_panel", &PanelBlueprint::new().with_state(state))?;
         let mut time_panel = TimePanelBlueprint::new().with_state(state);
         if let Some((timeline, play)) = &self.timeline {
-            time_panel = time_panel
-                .with_timeline(TimelineName(timeline.as_str().into()))
-                .with_play_state(*play);
+            time_panel = time_panel.with_timeline(TimelineName(timeline.as_str().into()));
+            if let Some(play) = play {
+                time_panel = time_panel.with_play_state(*play);
+            }
         }
         rec.log("time_panel", &time_panel)?;
         let messages = storage.take();

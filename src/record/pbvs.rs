@@ -201,7 +201,10 @@ pub fn blueprint(scenario: &Scenario, setup: &PbvsSetup) -> Blueprint {
     } else {
         Tabs::new(images).into()
     };
-    let scene = Vertical::new([scene_view(scenario, setup, "3-D scene (robot base frame)").into(), image_block]);
+    let scene = Vertical::new([
+        scene_view(scenario, setup, "3-D scene (robot base frame)").into(),
+        image_block,
+    ]);
     let main = Horizontal::new([scene.into(), Grid::new(figures).with_grid_columns(2).into()])
         .with_column_shares([1.0, 1.6])
         .with_name("Figures 11–16");

@@ -13,15 +13,14 @@
 //! A tab is an outlier fraction (closed loop) or an outlier fraction, distance and
 //! off-axis angle (pose estimation).
 
+use super::blueprint::{
+    BarChartView, Blueprint, ContainerLike, Grid, Tabs, TextDocumentView, TimeSeriesView, Vertical,
+};
 use super::{log_markdown, method_color, RecordError, Recording, Sink, TRUTH_COLOR};
 use crate::sim::pbvs::PoseSource;
 use crate::sim::sweep::closed_loop::ClosedLoopCell;
 use crate::sim::sweep::pose::PoseCell;
 use crate::sim::sweep::{CellKey, CellSummary, Sweep, SweepGrid, SweepSummary};
-use rerun::blueprint::{
-    BarChartView, Blueprint, BlueprintPanel, ContainerLike, Grid, SelectionPanel, Tabs, TextDocumentView, TimePanel,
-    TimeSeriesView, Vertical,
-};
 use rerun::RecordingStream;
 use std::path::PathBuf;
 
@@ -320,15 +319,7 @@ pub fn blueprint(sweep: &Sweep) -> Blueprint {
         .with_name("Sweep and summary")
         .into(),
     );
-    Blueprint::new(Tabs::new(tab_views))
-        .with_auto_views(false)
-        .with_blueprint_panel(BlueprintPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed))
-        .with_time_panel(
-            TimePanel::new()
-                .with_timeline(NOISE_TIMELINE)
-                .with_state(rerun::blueprint::components::PanelState::Collapsed),
-        )
+    Blueprint::new(Tabs::new(tab_views)).on_timeline(NOISE_TIMELINE)
 }
 
 /// Write the summary recording of a sweep to `sink`.
