@@ -68,12 +68,15 @@ Xvfb "$display" -screen 0 "${width}x${height}x24" -nolisten tcp >"$work/xvfb.log
 pids+=($!)
 sleep 1
 # The machine may have no outside network: a fresh profile, and nothing that phones home.
+# --no-sandbox: Chromium refuses to run as root without it; --test-type hides the
+# warning bar it then shows. --force-dark-mode: the viewer follows the system's theme,
+# and vservo's colours are made for the dark one (truth and desired are white).
 DISPLAY=$display chromium \
-  --no-sandbox --enable-unsafe-swiftshader --ignore-gpu-blocklist \
+  --no-sandbox --test-type --enable-unsafe-swiftshader --ignore-gpu-blocklist \
   --user-data-dir="$work/profile" --no-first-run --no-default-browser-check \
   --disable-background-networking --disable-component-update --disable-sync \
   --disable-features=Translate,MediaRouter --password-store=basic \
-  --window-position=0,0 --window-size="$width,$height" \
+  --force-dark-mode --window-position=0,0 --window-size="$width,$height" \
   "$url" >"$work/chromium.log" 2>&1 &
 pids+=($!)
 echo "letting the viewer load for ${wait_s} s" >&2

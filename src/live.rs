@@ -259,8 +259,8 @@ pub fn wait_for_interrupt() -> Result<(), AppError> {
     Ok(())
 }
 
-/// `vservo view`: serve Rerun's web viewer with these recordings, print its URL, and
-/// serve until Ctrl-C. Every file is read before anything starts: an unreadable one
+/// `vservo view`: serve Rerun's web viewer with these recordings (it opens on the
+/// first), print its URL, and serve until Ctrl-C. Every file is read before anything starts: an unreadable one
 /// is bad input (exit code 2), as is a port in use.
 #[cfg(feature = "web")]
 pub fn view(files: &[PathBuf], config: &record::view::ServeConfig) -> Result<(), AppError> {
@@ -273,7 +273,8 @@ pub fn view(files: &[PathBuf], config: &record::view::ServeConfig) -> Result<(),
     }
     let stop = interrupt_flag()?;
     let server = record::view::shared(config).map_err(|e| AppError::Input(e.to_string()))?;
-    for messages in recordings {
+    // the viewer shows the recording it received last: the first named, sent last
+    for messages in recordings.into_iter().rev() {
         server.send(messages);
     }
     drop(server);

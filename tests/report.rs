@@ -112,3 +112,112 @@ fn contents_differ_when_a_value_differs() {
     assert_eq!(ca.first_difference(&Content::read(&b).unwrap()), None);
     assert!(ca.rows() > 1000, "{}", ca.rows());
 }
+
+/// The blueprint of a recording: per entity path of the blueprint store, its chunks.
+fn blueprint_chunks(path: &Path) -> std::collections::BTreeMap<String, Vec<rerun::log::Chunk>> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    let mut out: std::collections::BTreeMap<String, Vec<rerun::log::Chunk>> = Default::default();
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    for msg in DecoderApp::decode_lazy(file) {
+        if let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg.unwrap() {
+            if store.is_blueprint() {
+                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+                out.entry(chunk.entity_path().to_string()).or_default().push(chunk);
+            }
+        }
+    }
+    out
+}
+
+/// The first value of a component on an entity of the blueprint.
+fn first<C: rerun::external::re_types_core::Component + Clone>(
+    chunks: &std::collections::BTreeMap<String, Vec<rerun::log::Chunk>>,
+    entity: &str,
+    component: rerun::external::re_types_core::ComponentIdentifier,
+) -> Option<C> {
+    chunks
+        .get(entity)?
+        .iter()
+        .flat_map(|c| c.iter_component::<C>(component).collect::<Vec<_>>())
+        .find_map(|row| row.first().cloned())
+}
+
+#[test]
+fn every_report_recording_opens_on_views_framed_for_its_scene() {
+    use rerun::blueprint::components::ViewClass;
+    use rerun::components::Position3D;
+    use rerun::external::re_sdk_types::blueprint::archetypes::{EyeControls3D, ViewBlueprint, VisualBounds2D};
+    use vservo::record::blueprint::{SCENE_VIEW_ASPECT, VIEWER_FOV_Y_DEG};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (file, _) in vservo::app::REPORT_SCENARIOS {
+        let scenario = vservo::scenario::Scenario::load(&root.join("scenarios").join(file)).unwrap();
+        let recording = root.join("recordings").join(format!("{}.rrd", scenario.name));
+        let chunks = blueprint_chunks(&recording);
+        let views: Vec<&String> = chunks
+            .keys()
+            .filter(|k| k.starts_with("/view/") && k.matches('/').count() == 2)
+            .collect();
+        let class_of = |view: &str| {
+            first::<ViewClass>(&chunks, view, ViewBlueprint::descriptor_class_identifier().component)
+                .map(|c| c.0.to_string())
+        };
+        let spatial_3d: Vec<&&String> = views.iter().filter(|v| class_of(v).as_deref() == Some("3D")).collect();
+        let spatial_2d: Vec<&&String> = views.iter().filter(|v| class_of(v).as_deref() == Some("2D")).collect();
+        assert_eq!(spatial_3d.len(), 1, "{}: one 3-D view", scenario.name);
+        assert!(!spatial_2d.is_empty(), "{}: a camera image", scenario.name);
+        // the 3-D eye: stored in the file, the one the code frames for the scenario,
+        // and every point of the scene in view
+        let eye_entity = format!("{}/EyeControls3D", spatial_3d[0]);
+        let position = first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_position().component)
+            .unwrap_or_else(|| panic!("{}: no eye position at {eye_entity}", scenario.name));
+        let target =
+            first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_look_target().component).unwrap();
+        let (expected, points) = if scenario.pose_estimation.is_some() {
+            let mut points = vservo::record::pose_estimation::camera_positions(&scenario);
+            points.extend(scenario.target().points3().iter().map(|p| [p.x, p.y, p.z]));
+            (vservo::record::pose_estimation::scene_eye(&scenario).unwrap(), points)
+        } else {
+            let spec = scenario.pbvs.as_ref().unwrap();
+            let setup = vservo::sim::pbvs::setup(&scenario, spec, file).unwrap();
+            (
+                vservo::record::pbvs::scene_eye(&scenario, &setup).unwrap(),
+                vservo::record::pbvs::scene_points(&scenario, &setup),
+            )
+        };
+        for k in 0..3 {
+            assert!(
+                (f64::from(position.0 .0[k]) - expected.position[k]).abs() < 1e-5,
+                "{}",
+                scenario.name
+            );
+            assert!(
+                (f64::from(target.0 .0[k]) - expected.look_target[k]).abs() < 1e-5,
+                "{}",
+                scenario.name
+            );
+        }
+        let fill = expected.fill(&points, VIEWER_FOV_Y_DEG, SCENE_VIEW_ASPECT);
+        assert!(
+            (0.8..=0.95).contains(&fill),
+            "{}: the scene fills {fill} of the view",
+            scenario.name
+        );
+        // each image view shows the whole image, border included
+        let [w, h] = scenario.camera.size();
+        for view in spatial_2d {
+            let bounds = first::<rerun::blueprint::components::VisualBounds2D>(
+                &chunks,
+                &format!("{view}/VisualBounds2D"),
+                VisualBounds2D::descriptor_range().component,
+            )
+            .unwrap_or_else(|| panic!("{}: {view} has no visual bounds", scenario.name));
+            let (x, y) = (bounds.0.x_range.0, bounds.0.y_range.0);
+            assert!(
+                x[0] < 0.0 && x[1] > w && y[0] < 0.0 && y[1] > h,
+                "{}: {x:?} {y:?}",
+                scenario.name
+            );
+            assert!(x[1] - x[0] < 1.2 * w && y[1] - y[0] < 1.2 * h, "and not much more");
+        }
+    }
+}

@@ -46,7 +46,8 @@ impl ServeConfig {
         format!("rerun+http://127.0.0.1:{}/proxy", self.grpc_port)
     }
 
-    /// The URL of the page: the web viewer, told where the proxy is.
+    /// The URL of the page: the web viewer, told where the proxy is. (The page also
+    /// takes `&theme=dark`, but the 0.36.3 viewer follows the system's theme anyway.)
     pub fn viewer_url(&self) -> String {
         format!(
             "http://127.0.0.1:{}/?url={}",
@@ -273,8 +274,9 @@ pub use server::{read_messages, shared, stop_shared, Server};
 #[cfg(not(feature = "web"))]
 pub fn stop_shared() {}
 
-/// The recordings `vservo report` wrote into `dir`, in report order (from its
-/// `report.json`).
+/// The recordings `vservo report` wrote into `dir` (from its `report.json`): the one
+/// it lists first for Figure 11 (Figures 11–16 as the paper draws them, the arm in
+/// view), then the others in report order.
 pub fn report_recordings(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let index = dir.join("report.json");
     let text = std::fs::read_to_string(&index).map_err(|e| {
@@ -287,7 +289,8 @@ pub fn report_recordings(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let runs = report["runs"]
         .as_array()
         .ok_or_else(|| format!("{}: runs: expected a list of runs", index.display()))?;
-    runs.iter()
+    let mut files: Vec<PathBuf> = runs
+        .iter()
         .enumerate()
         .map(|(i, run)| {
             run["recording"]
@@ -295,7 +298,17 @@ pub fn report_recordings(dir: &Path) -> Result<Vec<PathBuf>, String> {
                 .map(|r| dir.join(r))
                 .ok_or_else(|| format!("{}: runs[{i}].recording: expected a file name", index.display()))
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    let figure_11 = report["figures"]
+        .as_array()
+        .and_then(|f| f.iter().find(|f| f["figure"] == 11))
+        .and_then(|f| f["recording"].as_str())
+        .map(|r| dir.join(r));
+    if let Some(pos) = figure_11.and_then(|f| files.iter().position(|p| *p == f)) {
+        let first = files.remove(pos);
+        files.insert(0, first);
+    }
+    Ok(files)
 }
 
 #[cfg(test)]
@@ -349,13 +362,22 @@ mod tests {
         assert!(err.contains("report.json") && err.contains("vservo report"), "{err}");
         std::fs::write(
             dir.path().join("report.json"),
-            r#"{"runs": [{"recording": "b.rrd"}, {"recording": "a.rrd"}]}"#,
+            r#"{"runs": [{"recording": "b.rrd"}, {"recording": "a.rrd"}, {"recording": "c.rrd"}]}"#,
         )
         .unwrap();
+        let [a, b, c] = ["a.rrd", "b.rrd", "c.rrd"].map(|f| dir.path().join(f));
         assert_eq!(
             report_recordings(dir.path()).unwrap(),
-            [dir.path().join("b.rrd"), dir.path().join("a.rrd")]
+            [b.clone(), a.clone(), c.clone()]
         );
+        // the recording of Figure 11 first
+        std::fs::write(
+            dir.path().join("report.json"),
+            r#"{"figures": [{"figure": 5, "recording": "b.rrd"}, {"figure": 11, "recording": "c.rrd"}],
+                "runs": [{"recording": "b.rrd"}, {"recording": "a.rrd"}, {"recording": "c.rrd"}]}"#,
+        )
+        .unwrap();
+        assert_eq!(report_recordings(dir.path()).unwrap(), [c, b, a]);
         std::fs::write(dir.path().join("report.json"), r#"{"runs": [{"recording": 3}]}"#).unwrap();
         assert!(report_recordings(dir.path()).unwrap_err().contains("runs[0].recording"));
     }
