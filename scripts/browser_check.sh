@@ -7,17 +7,20 @@
 #   OUT.png   default docs/web_viewer.png
 #   FILE.rrd  default: the report's recordings (recordings/report.json)
 # Environment: VSERVO_BIN (default target/release/vservo, built if missing),
-#   WAIT (seconds to let the viewer load and draw before the picture, default 60),
-#   SIZE (screen size, default 1600x1000).
+#   WAIT (the longest wait, in seconds, for the page to load the viewer and connect to
+#   the recordings' proxy, default 180), SETTLE (seconds to let it draw after that,
+#   default 20), SIZE (screen size, default 1600x1000), CHROMIUM_EXTRA_FLAGS (more flags).
 # First use installs the Debian packages chromium, xvfb and x11-apps (xwd) when
-# missing (needs root or sudo). Exit code 1 when no picture could be taken or the
-# page did not get the viewer and the recordings.
+# missing (needs root or sudo). Exit code 1 when the viewer in the page never
+# connected to the proxy (it connects only once the wasm viewer runs) or no picture
+# could be taken.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-docs/web_viewer.png}
 shift || true
 bin=${VSERVO_BIN:-target/release/vservo}
-wait_s=${WAIT:-60}
+wait_s=${WAIT:-180}
+settle_s=${SETTLE:-20}
 size=${SIZE:-1600x1000}
 width=${size%x*}
 height=${size#*x}
@@ -77,10 +80,24 @@ DISPLAY=$display chromium \
   --disable-background-networking --disable-component-update --disable-sync \
   --disable-features=Translate,MediaRouter --password-store=basic \
   --force-dark-mode --window-position=0,0 --window-size="$width,$height" \
-  "$url" >"$work/chromium.log" 2>&1 &
+  ${CHROMIUM_EXTRA_FLAGS:-} "$url" >"$work/chromium.log" 2>&1 &
 pids+=($!)
-echo "letting the viewer load for ${wait_s} s" >&2
-sleep "$wait_s"
+# the wasm viewer, once it runs, reads the recordings from the proxy: wait for that
+connected=""
+for _ in $(seq 1 "$wait_s"); do
+  if ss -Htn state established "( dport = :$grpc_port )" 2>/dev/null | grep -q .; then
+    connected=yes
+    break
+  fi
+  sleep 1
+done
+if [ -z "$connected" ]; then
+  echo "browser_check: the page did not connect to the proxy within ${wait_s} s (loading screen only?)" >&2
+  DISPLAY=$display xwd -root -silent >"$work/screen.xwd" 2>/dev/null || true
+  exit 1
+fi
+echo "the viewer is connected to the proxy; letting it draw for ${settle_s} s" >&2
+sleep "$settle_s"
 
 # 3. the picture of the screen (xwd), as PNG
 DISPLAY=$display xwd -root -silent >"$work/screen.xwd"
@@ -97,6 +114,7 @@ if fmt != 2 or bpp != 32 or masks != (0xFF0000, 0xFF00, 0xFF):
     sys.exit(f"unexpected XWD layout: format {fmt}, {bpp} bpp, masks {masks}")
 pixels = data[header_size + 12 * ncolors:]
 rows = []
+coloured = 0
 for y in range(hgt):
     row = pixels[y * bpl:y * bpl + 4 * w]
     if byte_order == 0:  # LSB first: B G R X
@@ -106,10 +124,15 @@ for y in range(hgt):
     rgb = bytearray(3 * w)
     rgb[0::3], rgb[1::3], rgb[2::3] = r, g, b
     rows.append(b"\0" + bytes(rgb))
+    if y % 2 == 0:  # strongly coloured pixels: the curves, the arm (not a grey loading screen)
+        coloured += sum(1 for i in range(0, w, 2) if max(r[i], g[i], b[i]) - min(r[i], g[i], b[i]) > 100)
 def chunk(kind, body):
     return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
 png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, hgt, 8, 2, 0, 0, 0))
 png += chunk(b"IDAT", zlib.compress(b"".join(rows), 9)) + chunk(b"IEND", b"")
 open(sys.argv[2], "wb").write(png)
+# a blank screen or the viewer's grey loading screen has none; the report's views ~3 000
+if coloured < 300:
+    sys.exit(f"browser_check: {sys.argv[2]} shows no coloured curves ({coloured} sampled pixels): blank or loading screen")
 PY
 echo "$out"
