@@ -19,20 +19,23 @@ fn report(out: &Path) -> String {
     String::from_utf8_lossy(&output.stdout).into_owned()
 }
 
-/// Every file of a folder: name, bytes and modification time.
+/// Every file under a folder (its sweep's subfolder too): name relative to it, bytes
+/// and modification time.
 fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>, SystemTime)> {
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            let meta = e.metadata().unwrap();
-            (
-                e.file_name().to_string_lossy().into_owned(),
-                std::fs::read(e.path()).unwrap(),
-                meta.modified().unwrap(),
-            )
-        })
-        .collect();
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>, SystemTime)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                walk(root, &path, out);
+                continue;
+            }
+            let name = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+            let modified = std::fs::metadata(&path).unwrap().modified().unwrap();
+            out.push((name, std::fs::read(&path).unwrap(), modified));
+        }
+    }
+    let mut files = Vec::new();
+    walk(dir, dir, &mut files);
     files.sort_by(|a, b| a.0.cmp(&b.0));
     files
 }
@@ -49,8 +52,12 @@ fn a_second_report_leaves_every_result_file_untouched() {
         names.contains(&"report.json") && names.contains(&"timings.json"),
         "{names:?}"
     );
-    let recordings = names.iter().filter(|n| n.ends_with(".rrd")).count();
+    let recordings = names.iter().filter(|n| n.ends_with(".rrd") && !n.contains('/')).count();
     assert_eq!(recordings, vservo::app::REPORT_SCENARIOS.len());
+    assert!(
+        names.iter().any(|n| n.ends_with("/summary.json")),
+        "the report's sweep: {names:?}"
+    );
 
     // no wall-clock timing in report.json; timings.json has them
     let results = std::fs::read_to_string(out.join("report.json")).unwrap();
@@ -64,8 +71,8 @@ fn a_second_report_leaves_every_result_file_untouched() {
     let after = snapshot(&out);
     for (b, a) in before.iter().zip(&after) {
         assert_eq!(b.0, a.0);
-        if b.0 == "timings.json" {
-            continue; // rewritten each run, untracked
+        if b.0 == "timings.json" || b.0.ends_with("trials.csv") {
+            continue; // timings: rewritten each run, untracked; trials.csv: streamed again, same bytes
         }
         assert!(b.1 == a.1, "{} was rewritten with other bytes", b.0);
         assert_eq!(b.2, a.2, "{} was written again", b.0);
@@ -163,45 +170,42 @@ fn every_report_recording_opens_on_views_framed_for_its_scene() {
         };
         let spatial_3d: Vec<&&String> = views.iter().filter(|v| class_of(v).as_deref() == Some("3D")).collect();
         let spatial_2d: Vec<&&String> = views.iter().filter(|v| class_of(v).as_deref() == Some("2D")).collect();
-        assert_eq!(spatial_3d.len(), 1, "{}: one 3-D view", scenario.name);
+        assert!(!spatial_3d.is_empty(), "{}: a 3-D view", scenario.name);
         assert!(!spatial_2d.is_empty(), "{}: a camera image", scenario.name);
-        // the 3-D eye: stored in the file, the one the code frames for the scenario,
-        // and every point of the scene in view
-        let eye_entity = format!("{}/EyeControls3D", spatial_3d[0]);
-        let position = first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_position().component)
-            .unwrap_or_else(|| panic!("{}: no eye position at {eye_entity}", scenario.name));
-        let target =
-            first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_look_target().component).unwrap();
-        let (expected, points) = if scenario.pose_estimation.is_some() {
+        // each 3-D eye: stored in the file, the one the code frames for the scenario
+        // and the view's shape, and every point of the scene in view
+        let (eyes, points) = if scenario.pose_estimation.is_some() {
             let mut points = vservo::record::pose_estimation::camera_positions(&scenario);
             points.extend(scenario.target().points3().iter().map(|p| [p.x, p.y, p.z]));
-            (vservo::record::pose_estimation::scene_eye(&scenario).unwrap(), points)
+            let eye = vservo::record::pose_estimation::scene_eye(&scenario).unwrap();
+            (vec![(eye, SCENE_VIEW_ASPECT)], points)
         } else {
             let spec = scenario.pbvs.as_ref().unwrap();
             let setup = vservo::sim::pbvs::setup(&scenario, spec, file).unwrap();
-            (
-                vservo::record::pbvs::scene_eye(&scenario, &setup).unwrap(),
-                vservo::record::pbvs::scene_points(&scenario, &setup),
-            )
+            let eyes = [SCENE_VIEW_ASPECT, vservo::record::pbvs::SERVO_LAWS_SCENE_ASPECT]
+                .map(|a| (vservo::record::pbvs::scene_eye_for(&scenario, &setup, a).unwrap(), a));
+            (eyes.to_vec(), vservo::record::pbvs::scene_points(&scenario, &setup))
         };
-        for k in 0..3 {
+        for view in &spatial_3d {
+            let eye_entity = format!("{view}/EyeControls3D");
+            let position = first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_position().component)
+                .unwrap_or_else(|| panic!("{}: no eye position at {eye_entity}", scenario.name));
+            let target =
+                first::<Position3D>(&chunks, &eye_entity, EyeControls3D::descriptor_look_target().component).unwrap();
+            let close = |a: [f64; 3], b: rerun::components::Position3D| {
+                (0..3).all(|k| (a[k] - f64::from(b.0 .0[k])).abs() < 1e-5)
+            };
+            let (eye, aspect) = eyes
+                .iter()
+                .find(|(e, _)| close(e.position, position) && close(e.look_target, target))
+                .unwrap_or_else(|| panic!("{}: {view}'s eye is not one the code frames", scenario.name));
+            let fill = eye.fill(&points, VIEWER_FOV_Y_DEG, *aspect);
             assert!(
-                (f64::from(position.0 .0[k]) - expected.position[k]).abs() < 1e-5,
-                "{}",
-                scenario.name
-            );
-            assert!(
-                (f64::from(target.0 .0[k]) - expected.look_target[k]).abs() < 1e-5,
-                "{}",
+                (0.8..=0.95).contains(&fill),
+                "{}: the scene fills {fill} of the view",
                 scenario.name
             );
         }
-        let fill = expected.fill(&points, VIEWER_FOV_Y_DEG, SCENE_VIEW_ASPECT);
-        assert!(
-            (0.8..=0.95).contains(&fill),
-            "{}: the scene fills {fill} of the view",
-            scenario.name
-        );
         // each image view shows the whole image, border included
         let [w, h] = scenario.camera.size();
         for view in spatial_2d {

@@ -152,21 +152,31 @@ pub fn scene_points(scenario: &Scenario, setup: &PbvsSetup) -> Vec<[f64; 3]> {
 /// The 3-D view's eye: the whole arm, the cube and the camera's path in view, seen
 /// from the front-right and above (the arm swings in the base's x–z plane).
 pub fn scene_eye(scenario: &Scenario, setup: &PbvsSetup) -> Option<Eye> {
+    scene_eye_for(scenario, setup, super::blueprint::SCENE_VIEW_ASPECT)
+}
+
+/// The width over the height of the 3-D view in the servo-laws tab: the left 60 % of
+/// the window, half its height (≈ 960 × 450 px in a 1600 × 1000 window).
+pub const SERVO_LAWS_SCENE_ASPECT: f64 = 2.1;
+
+/// [`scene_eye`] for a 3-D view `aspect` times wider than tall.
+pub fn scene_eye_for(scenario: &Scenario, setup: &PbvsSetup, aspect: f64) -> Option<Eye> {
     Eye::framing(
         &scene_points(scenario, setup),
         [0.55, -1.0, 0.55],
         [0.0, 0.0, 1.0],
         super::blueprint::VIEWER_FOV_Y_DEG,
-        super::blueprint::SCENE_VIEW_ASPECT,
+        aspect,
         // room for the link frames' axes and the links' thickness
         1.2,
     )
 }
 
-/// The 3-D view of the scene, rooted at `/world`, on the eye [`scene_eye`] frames.
-fn scene_view(scenario: &Scenario, setup: &PbvsSetup, name: &str) -> Spatial3DView {
+/// The 3-D view of the scene, rooted at `/world`, on the eye [`scene_eye`] frames for
+/// a view `aspect` times wider than tall.
+fn scene_view(scenario: &Scenario, setup: &PbvsSetup, name: &str, aspect: f64) -> Spatial3DView {
     let view = Spatial3DView::new(name).with_origin("/world");
-    match scene_eye(scenario, setup) {
+    match scene_eye_for(scenario, setup, aspect) {
         Some(eye) => view.with_eye(eye),
         None => view,
     }
@@ -202,7 +212,13 @@ pub fn blueprint(scenario: &Scenario, setup: &PbvsSetup) -> Blueprint {
         Tabs::new(images).into()
     };
     let scene = Vertical::new([
-        scene_view(scenario, setup, "3-D scene (robot base frame)").into(),
+        scene_view(
+            scenario,
+            setup,
+            "3-D scene (robot base frame)",
+            super::blueprint::SCENE_VIEW_ASPECT,
+        )
+        .into(),
         image_block,
     ]);
     let main = Horizontal::new([scene.into(), Grid::new(figures).with_grid_columns(2).into()])
@@ -273,7 +289,13 @@ fn servo_laws_tab(scenario: &Scenario, setup: &PbvsSetup, links: usize) -> Optio
         .collect();
     let columns = if images.len() > 4 { 3 } else { 2 };
     let scene = Vertical::new([
-        scene_view(scenario, setup, "3-D scene: the cameras' paths (robot base frame)").into(),
+        scene_view(
+            scenario,
+            setup,
+            "3-D scene: the cameras' paths (robot base frame)",
+            SERVO_LAWS_SCENE_ASPECT,
+        )
+        .into(),
         Grid::new(images).with_grid_columns(columns).into(),
     ]);
     let mut plots: Vec<super::blueprint::ContainerLike> =
@@ -317,7 +339,13 @@ fn estimation_tab(scenario: &Scenario, setup: &PbvsSetup, links: usize) -> Optio
         })
         .collect();
     let scene = Vertical::new([
-        scene_view(scenario, setup, "3-D scene (robot base frame)").into(),
+        scene_view(
+            scenario,
+            setup,
+            "3-D scene (robot base frame)",
+            super::blueprint::SCENE_VIEW_ASPECT,
+        )
+        .into(),
         Tabs::new(images).into(),
     ]);
     let plots: Vec<super::blueprint::ContainerLike> = [
