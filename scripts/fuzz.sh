@@ -8,7 +8,10 @@
 # Installs cargo-fuzz if missing. Works on a stable toolchain: libFuzzer's
 # instrumentation needs nightly-only flags, which RUSTC_BOOTSTRAP=1 unlocks (a nightly
 # toolchain works too). The fuzz crate builds vservo without its `record` feature, so
-# Rerun is not compiled. The scenario parser's corpus is seeded with scenarios/*.json.
+# Rerun is not compiled. Targets build optimised with debug assertions and overflow
+# checks (cargo fuzz -O -a). The scenario parser's corpus is seeded with scenarios/*.json;
+# a scenario it accepts runs its whole experiment (within a work budget) with every
+# step checked (fuzz/fuzz_targets/common/scenario.rs).
 # A crash is saved under fuzz/artifacts/<target>/; copy it to fuzz/regressions/<target>/
 # and `cargo test --test fuzz_regressions` replays it for ever after.
 set -euo pipefail
@@ -34,17 +37,19 @@ fi
 mkdir -p corpus/scenario_parser
 cp "$root"/scenarios/*.json corpus/scenario_parser/
 
-cargo fuzz build -O
+# -O: optimised; -a: with debug assertions and overflow checks, so an overflow or a
+# failed debug_assert! is a crash too
+cargo fuzz build -O -a
 status=0
 for t in "${targets[@]}"; do
     mkdir -p "corpus/$t"
     # replay the known crashes first, then fuzz; -max_total_time bounds each run
     if compgen -G "regressions/$t/*" >/dev/null; then
-        cargo fuzz run -O "$t" regressions/"$t"/* -- -runs=1 >/dev/null 2>&1 ||
+        cargo fuzz run -O -a "$t" regressions/"$t"/* -- -runs=1 >/dev/null 2>&1 ||
             { echo "$t: a regression input fails again"; status=1; }
     fi
     echo "== $t: ${seconds} s"
-    if cargo fuzz run -O "$t" "corpus/$t" -- -max_total_time="$seconds" -print_final_stats=1 2>"$t.log"; then
+    if cargo fuzz run -O -a "$t" "corpus/$t" -- -max_total_time="$seconds" -print_final_stats=1 2>"$t.log"; then
         grep -E "stat::number_of_executed_units|stat::peak_rss_mb" "$t.log" || true
         echo "$t: no crash"
     else

@@ -40,6 +40,22 @@ fn scenario_parser_crashes_replay_clean() {
     }
 }
 
+/// The fuzzer's seed corpus, the shipped scenarios, runs whole under the target's
+/// per-step checks (the sweep files are not scenarios: they give one-line errors).
+#[test]
+fn shipped_scenarios_run_whole_under_the_fuzz_checks() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut ran = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let data = std::fs::read(&path).unwrap();
+        eprintln!("{}", path.display());
+        scenario_target::run(&data);
+        ran += 1;
+    }
+    assert!(ran >= 10, "{ran} scenarios");
+}
+
 #[test]
 fn estimator_crashes_replay_clean() {
     let all = inputs("estimators");

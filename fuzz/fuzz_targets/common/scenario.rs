@@ -1,68 +1,149 @@
 //! Shared by the fuzz target and tests/fuzz_regressions.rs (which replays the crashes).
+//!
+//! A scenario the parser accepts runs its whole experiment, to the end the loop itself
+//! decides (converged, step limit, features lost, estimator or robot failure), with the
+//! invariants checked at every step: finite joint angles within the limits, finite
+//! estimates, control outputs and motion reports, finite pixels. The only bound is a
+//! work budget: a valid scenario may ask for up to 10⁶ frames of 10⁴ points (the
+//! validation limits), seconds of work per input, which would starve the fuzzer; such
+//! scenarios run with their step count (or duration) cut to the budget, the rest of the
+//! loop unchanged.
 use vservo::geometry::pose_is_finite;
+use vservo::robot::RobotModel;
 use vservo::scenario::Scenario;
 use vservo::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep};
 use vservo::sim::pose_estimation;
 
-const STOP: &str = "enough steps";
+/// Point-steps (target points × frames × runs) one input may cost: ~10 ms of work.
+pub const WORK_BUDGET: usize = 200_000;
 
-struct Bounded {
-    left: usize,
+/// Limits' tolerance (rad): the loop stops joints exactly on their limits; the DH ↔
+/// controller round trip costs a few ulps.
+const LIMIT_TOLERANCE: f64 = 1e-9;
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
 }
 
-impl PbvsObserver for Bounded {
+struct Checked {
+    /// Position limits (controller angles) of the arm, empty for the free flyer.
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    steps: usize,
+}
+
+impl PbvsObserver for Checked {
     fn run_start(&mut self, run: &PbvsRunStart) -> Result<(), String> {
         assert!(pose_is_finite(&run.desired_camera_from_target));
+        assert!(pose_is_finite(&run.true_desired_camera_from_target));
         Ok(())
     }
     fn step(&mut self, _run: &PbvsRunStart, step: &PbvsStep) -> Result<(), String> {
-        assert!(step.q.iter().all(|v| v.is_finite()));
+        self.steps += 1;
+        assert!(step.time.is_finite());
+        assert!(
+            finite(&step.q) && finite(&step.controller_q),
+            "joint angles {:?}",
+            step.q
+        );
+        for (j, c) in step.controller_q.iter().enumerate() {
+            assert!(
+                *c >= self.lower[j] - LIMIT_TOLERANCE && *c <= self.upper[j] + LIMIT_TOLERANCE,
+                "J{} at {c} rad, outside [{}, {}]",
+                j + 1,
+                self.lower[j],
+                self.upper[j]
+            );
+        }
+        assert!(pose_is_finite(&step.base_from_camera) && pose_is_finite(&step.camera_from_target));
+        assert!(step
+            .observation
+            .pixels
+            .iter()
+            .all(|p| p.x.is_finite() && p.y.is_finite()));
         if let Some(e) = &step.estimate {
             assert!(pose_is_finite(&e.camera_from_target));
+            assert!(e.reprojection_rms_px.is_none_or(f64::is_finite));
         }
         if let Some(c) = &step.control {
-            assert!(c.error.iter().all(|v| v.is_finite()));
+            assert!(finite(c.error.as_slice()) && finite(c.flange_twist_base.as_slice()));
+            assert!(c.translation_error_m.is_finite() && c.rotation_error_rad.is_finite());
         }
-        self.left = self.left.saturating_sub(1);
-        if self.left == 0 {
-            Err(STOP.into())
-        } else {
-            Ok(())
+        if let Some(m) = &step.motion {
+            assert!(finite(&m.joint_rates) && finite(&m.controller_rates));
+            assert!(
+                m.saturation_scale > 0.0 && m.saturation_scale <= 1.0,
+                "{}",
+                m.saturation_scale
+            );
+            assert!(finite(m.achieved_twist_base.as_slice()) && finite(m.least_squares_residual.as_slice()));
         }
+        assert!(step.true_error.0.is_finite() && step.true_error.1.is_finite());
+        Ok(())
     }
-    fn run_end(&mut self, _run: &PbvsRunStart, _end: &PbvsRunEnd) -> Result<(), String> {
+    fn run_end(&mut self, _run: &PbvsRunStart, end: &PbvsRunEnd) -> Result<(), String> {
+        assert!(end.steps >= 1);
         Ok(())
     }
 }
 
-/// Run at most `steps` steps of a valid scenario's experiment.
-pub fn run_first_steps(scenario: &Scenario, steps: usize) {
+/// The scenario with its length cut so that it costs at most [`WORK_BUDGET`] point-steps.
+pub fn within_budget(scenario: &Scenario) -> Scenario {
+    let mut s = scenario.clone();
+    let points = s.target().points3().len().max(1);
+    let runs = s.estimators.len().max(1) + 1;
+    let frames = WORK_BUDGET / (points * runs);
+    let too_long = s.pose_estimation_steps() > frames;
+    let period = s.period;
+    if let Some(pe) = s.pose_estimation.as_mut().filter(|_| too_long) {
+        pe.duration = period * frames.saturating_sub(1) as f64;
+    }
+    if let Some(spec) = s.pbvs.as_mut() {
+        spec.max_steps = spec.max_steps.min(frames.max(1));
+    }
+    s
+}
+
+/// Run a valid scenario's whole experiment, checking the invariants at every step.
+pub fn run_whole(scenario: &Scenario) {
+    let scenario = within_budget(scenario);
     if scenario.pose_estimation.is_some() {
-        let mut left = steps;
-        let _ = pose_estimation::run(scenario, &mut |state| {
+        let frames = scenario.pose_estimation_steps();
+        let mut seen = 0;
+        let n = pose_estimation::run(&scenario, &mut |state| {
+            seen += 1;
+            assert!(pose_is_finite(&state.camera_from_target));
             for r in &state.results {
                 if let Ok(e) = &r.outcome {
                     assert!(pose_is_finite(&e.camera_from_target));
                     assert!(e.reprojection_rms_px.is_none_or(f64::is_finite));
                 }
             }
-            left -= 1;
-            if left == 0 {
-                Err(STOP.into())
-            } else {
-                Ok(())
-            }
+            Ok(())
         });
+        if let Ok(n) = n {
+            assert_eq!(n, frames, "the run covers every frame");
+            assert_eq!(seen, frames);
+        }
     }
     if let Some(spec) = &scenario.pbvs {
         // validation already built the setup once: it must build again
-        let setup = pbvs::setup(scenario, spec, "fuzz.json").expect("a validated scenario sets up");
-        let _ = pbvs::run(scenario, &setup, &mut Bounded { left: steps });
+        let setup = pbvs::setup(&scenario, spec, "fuzz.json").expect("a validated scenario sets up");
+        let (lower, upper) = match &setup.start {
+            RobotModel::Arm(a) => (a.arm().limits().lower().to_vec(), a.arm().limits().upper().to_vec()),
+            RobotModel::FreeFlyer(_) => (Vec::new(), Vec::new()),
+        };
+        let mut checked = Checked { lower, upper, steps: 0 };
+        if let Ok(ends) = pbvs::run(&scenario, &setup, &mut checked) {
+            assert_eq!(ends.len(), setup.runs.len());
+            assert_eq!(checked.steps, ends.iter().map(|e| e.steps).sum::<usize>());
+            assert!(ends.iter().all(|e| e.steps <= setup.max_steps));
+        }
     }
 }
 
-/// Parse `data` (when UTF-8) as a scenario and, if valid, run its first steps; panics on
-/// a violation.
+/// Parse `data` (when UTF-8) as a scenario and, if valid, run its whole experiment;
+/// panics on a violation.
 pub fn run(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
@@ -74,7 +155,7 @@ pub fn run(data: &[u8]) {
         }
         Ok(scenario) => {
             let _ = scenario.warnings();
-            run_first_steps(&scenario, 3);
+            run_whole(&scenario);
         }
     }
 }
