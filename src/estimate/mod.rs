@@ -80,6 +80,14 @@ pub enum EstimateError {
     /// The best solution puts object points behind the camera.
     #[error("no solution with every point in front of the camera")]
     BehindCamera,
+    /// An iterative method stopped at its iteration limit without meeting its tolerance.
+    #[error("{method} did not converge in {iterations} iterations")]
+    NotConverged {
+        /// The method's name.
+        method: &'static str,
+        /// The iterations done.
+        iterations: usize,
+    },
     /// A stateful estimator was asked to update before it was initialised.
     #[error("{method} is not initialised")]
     NotInitialised {
@@ -273,6 +281,7 @@ pub fn renamed(error: EstimateError, method: &'static str) -> EstimateError {
         }
         EstimateError::CoplanarPoints { .. } => EstimateError::CoplanarPoints { method },
         EstimateError::NotInitialised { .. } => EstimateError::NotInitialised { method },
+        EstimateError::NotConverged { iterations, .. } => EstimateError::NotConverged { method, iterations },
         other => other,
     }
 }

@@ -41,7 +41,8 @@ pub enum PositReference {
     ImageCentroid,
 }
 
-/// POSIT's parameters.
+/// POSIT's parameters. Stopping at `max_iterations` before the `εi` settle to within
+/// `tolerance` is an error ([`EstimateError::NotConverged`]), not a pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PositParams {
@@ -177,8 +178,15 @@ impl PoseEstimator for Posit {
                 change = change.max((e - eps[idx]).abs());
                 eps[idx] = e;
             }
-            if change < self.params.tolerance || iterations >= self.params.max_iterations {
+            if change < self.params.tolerance {
                 break;
+            }
+            if iterations >= self.params.max_iterations {
+                // the last iterate of an iteration that has not settled is no answer
+                return Err(EstimateError::NotConverged {
+                    method: name,
+                    iterations,
+                });
             }
         }
         // eq. (8): the rows of R are i, j, k. i and j are unit vectors but not quite
@@ -263,6 +271,38 @@ mod tests {
             .estimate(&k, &object, &project(&k, &truth, &object))
             .unwrap();
         assert!(est.iterations > 1 && est.iterations < 100, "{}", est.iterations);
+    }
+
+    /// Stopping at the iteration limit before the εi settle is an error, not a pose;
+    /// one more iteration gives the pose.
+    #[test]
+    fn stopping_at_the_iteration_limit_is_an_error() {
+        let k = Camera::default().intrinsics();
+        let object = Target::cube(0.1).points3();
+        let truth = pose_from_vector(&PoseVector::new(0.03, 0.02, 0.5, 0.1, 0.2, 0.3));
+        let image = project(&k, &truth, &object);
+        for reference in [PositReference::ObservedPoint, PositReference::ImageCentroid] {
+            let with_limit = |max_iterations| {
+                Posit::new(PositParams {
+                    max_iterations,
+                    reference,
+                    ..PositParams::default()
+                })
+            };
+            let converged = with_limit(100).estimate(&k, &object, &image).unwrap();
+            let needed = converged.iterations;
+            assert!(needed >= 2, "{reference:?}: {needed}");
+            let mut short = with_limit(needed - 1);
+            let name = short.name();
+            assert_eq!(
+                short.estimate(&k, &object, &image),
+                Err(EstimateError::NotConverged {
+                    method: name,
+                    iterations: needed - 1
+                })
+            );
+            assert_eq!(with_limit(needed).estimate(&k, &object, &image), Ok(converged));
+        }
     }
 
     #[test]
