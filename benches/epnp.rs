@@ -1,4 +1,4 @@
-//! EPnP and EPnP + Gauss–Newton: the 8-corner cube with 1 px noise, and random clouds
+//! EPnP and EPnP + the Levenberg–Marquardt refinement (`epnp-gn`): the 8-corner cube with 1 px noise, and random clouds
 //! of n = 8, 100, 1000 points. Inputs are pre-generated from a seeded ChaCha8 RNG; each
 //! benchmark cycles through them.
 
@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::{FRAC_PI_2, PI};
 use vservo::camera::{Camera, Intrinsics, PixelNoise};
-use vservo::estimate::{Epnp, EpnpParams, PoseEstimator};
+use vservo::estimate::{make_estimator, EstimatorParams, Method};
 use vservo::geometry::{pose_from_vector, Pose, PoseVector};
 use vservo::target::Target;
 
@@ -69,11 +69,8 @@ fn cloud_cases(k: &Intrinsics, n: usize) -> Vec<Case> {
         .collect()
 }
 
-fn run(c: &mut Criterion, group: &str, id: BenchmarkId, gauss_newton: bool, k: &Intrinsics, cases: &[Case]) {
-    let mut est = Epnp::new(EpnpParams {
-        gauss_newton,
-        ..EpnpParams::default()
-    });
+fn run(c: &mut Criterion, group: &str, id: BenchmarkId, method: Method, k: &Intrinsics, cases: &[Case]) {
+    let mut est = make_estimator(method, &EstimatorParams::default(), 0.04);
     let mut i = 0;
     c.benchmark_group(group).bench_function(id, |b| {
         b.iter(|| {
@@ -87,11 +84,32 @@ fn run(c: &mut Criterion, group: &str, id: BenchmarkId, gauss_newton: bool, k: &
 fn bench(c: &mut Criterion) {
     let k = Camera::default().intrinsics();
     let cube = cube_cases(&k);
-    run(c, "cube-1px", BenchmarkId::from_parameter("epnp"), false, &k, &cube);
-    run(c, "cube-1px", BenchmarkId::from_parameter("epnp-gn"), true, &k, &cube);
+    run(
+        c,
+        "cube-1px",
+        BenchmarkId::from_parameter("epnp"),
+        Method::Epnp,
+        &k,
+        &cube,
+    );
+    run(
+        c,
+        "cube-1px",
+        BenchmarkId::from_parameter("epnp-gn"),
+        Method::EpnpGn,
+        &k,
+        &cube,
+    );
     for n in [8, 100, 1000] {
         let cases = cloud_cases(&k, n);
-        run(c, "epnp-points", BenchmarkId::from_parameter(n), false, &k, &cases);
+        run(
+            c,
+            "epnp-points",
+            BenchmarkId::from_parameter(n),
+            Method::Epnp,
+            &k,
+            &cases,
+        );
     }
 }
 

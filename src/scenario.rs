@@ -815,31 +815,9 @@ impl Scenario {
                 return Err(err(&format!("estimators[{i}]"), format!("`{m}` is listed twice")));
             }
         }
-        let p = &self.estimator_params;
-        positive("estimator_params.posit.tolerance", p.posit.tolerance)?;
-        if p.posit.max_iterations == 0 || p.posit.max_iterations > 10_000 {
-            return Err(err(
-                "estimator_params.posit.max_iterations",
-                format!("expected 1 to 10000, got {}", p.posit.max_iterations),
-            ));
-        }
-        if p.epnp.gn_iterations > 1000 {
-            return Err(err(
-                "estimator_params.epnp.gn_iterations",
-                format!("expected 0 to 1000, got {}", p.epnp.gn_iterations),
-            ));
-        }
-        positive("estimator_params.epnp.gn_tolerance", p.epnp.gn_tolerance)?;
-        positive("estimator_params.ekf.r", p.ekf.r)?;
-        if !(p.ekf.q.is_finite() && p.ekf.q >= 0.0) {
-            return Err(err(
-                "estimator_params.ekf.q",
-                format!("expected a non-negative number, got {}", p.ekf.q),
-            ));
-        }
-        positive("estimator_params.ekf.initial_position_std", p.ekf.initial_position_std)?;
-        positive("estimator_params.ekf.initial_angle_std", p.ekf.initial_angle_std)?;
-        positive("estimator_params.ekf.initial_rate_std", p.ekf.initial_rate_std)?;
+        self.estimator_params
+            .validate()
+            .map_err(|(field, message)| err(&format!("estimator_params.{field}"), message))?;
 
         let experiments = [self.pose_estimation.is_some(), self.pbvs.is_some()];
         if experiments.iter().filter(|x| **x).count() != 1 {
@@ -961,12 +939,12 @@ mod tests {
     fn errors_name_the_file_and_field() {
         let bad = MINIMAL.replace(
             "\"estimators\": [\"posit\", \"epnp\"]",
-            "\"estimators\": [\"posit\", \"sqpnp\"]",
+            "\"estimators\": [\"posit\", \"sqpnpp\"]",
         );
         let e = Scenario::from_json(&bad, "m.json").unwrap_err();
         assert_eq!(e.file, "m.json");
         assert_eq!(e.field, "estimators[1]");
-        assert!(e.message.contains("sqpnp"), "{e}");
+        assert!(e.message.contains("sqpnpp"), "{e}");
 
         let bad = MINIMAL.replace(
             "\"name\": \"t\",",

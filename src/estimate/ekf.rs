@@ -20,9 +20,7 @@
 //! pose fails the final checks (points behind the camera) is refused and the prediction
 //! kept. Errors on the first frame (from the initialiser) name `ekf`.
 
-use super::{
-    check_input, finish, renamed, Epnp, EpnpParams, EstimateError, PoseEstimate, PoseEstimator, Posit, PositParams,
-};
+use super::{check_input, finish, renamed, Epnp, EstimateError, PoseEstimate, PoseEstimator, Posit, PositParams};
 use crate::camera::Intrinsics;
 use crate::geometry::{
     pose_from_twist, pose_from_vector, rotation_from_rpy, vector_from_pose, wrap_angle, Pose, PoseVector,
@@ -284,7 +282,7 @@ impl Ekf {
         image_points: &[Point2<f64>],
     ) -> Result<PoseEstimate, EstimateError> {
         match self.params.init {
-            EkfInit::Epnp => Epnp::new(EpnpParams::default()).estimate(intrinsics, object_points, image_points),
+            EkfInit::Epnp => Epnp::new().estimate(intrinsics, object_points, image_points),
             EkfInit::Posit => Posit::new(PositParams::default()).estimate(intrinsics, object_points, image_points),
         }
     }
@@ -320,6 +318,7 @@ impl PoseEstimator for Ekf {
                 camera_from_target: pose,
                 reprojection_rms_px: None,
                 iterations: 0,
+                alternative: None,
             });
         }
         let predicted = self.state;

@@ -3,21 +3,25 @@
 //! correspondences and the camera intrinsics.
 //!
 //! One file per algorithm: [`posit`] (DeMenthon & Davis 1995), [`epnp`] (Lepetit,
-//! Moreno-Noguer & Fua 2009, with an optional Gauss–Newton refinement) and [`ekf`]
-//! (the paper's 12-state extended Kalman filter, which keeps state between frames).
-//! Adding another solver (SQPnP, IPPE) is one new file and one [`Method`] variant.
+//! Moreno-Noguer & Fua 2009) and [`ekf`] (the paper's 12-state extended Kalman filter,
+//! which keeps state between frames). [`refine`] is the one Levenberg–Marquardt refinement any
+//! of them can be followed by (`"refine": "lm"`; `epnp-gn` is EPnP with it); `linalg`
+//! holds the small dense kernels they share. A new solver is one new file, one
+//! [`Method`] variant and one arm in [`make_estimator`].
 //!
 //! Invariant: an estimator returns an [`EstimateError`] on degenerate input (too few
-//! points, coplanar points for POSIT, non-finite numbers, a solution behind the
-//! camera); it never panics and never returns a non-finite pose.
+//! points, coplanar points for POSIT, non-finite numbers,
+//! a solution behind the camera); it never panics and never returns a non-finite pose.
 
 pub mod ekf;
 pub mod epnp;
+mod linalg;
 pub mod posit;
+pub mod refine;
 
 use crate::camera::Intrinsics;
 use crate::geometry::{pose_is_finite, Pose};
-use nalgebra::{Point2, Point3};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -25,6 +29,7 @@ use std::str::FromStr;
 pub use ekf::{Ekf, EkfParams};
 pub use epnp::{Epnp, EpnpParams};
 pub use posit::{Posit, PositParams, PositReference};
+pub use refine::{LmParams, Refine, Refined};
 
 /// A pose estimate and how well it explains the measurements.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,8 +39,21 @@ pub struct PoseEstimate {
     /// Root-mean-square reprojection error over the input points (pixels); `None` when
     /// the estimate explains no measurement (the EKF's prediction-only frames).
     pub reprojection_rms_px: Option<f64>,
-    /// Iterations the method used (POSIT iterations, Gauss–Newton steps, EKF updates: 1).
+    /// Iterations the method used (POSIT iterations, EKF updates: 1), plus the
+    /// refinement's steps when it is refined.
     pub iterations: usize,
+    /// The other solution of an ambiguous problem, ranked second by reprojection error
+    /// (a planar target's second pose, the "flip"); `None` when the method gives one.
+    pub alternative: Option<AlternativePose>,
+}
+
+/// A pose that also explains the measurements, less well than the estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlternativePose {
+    /// The pose of the target in the camera frame.
+    pub camera_from_target: Pose,
+    /// Its root-mean-square reprojection error (pixels).
+    pub reprojection_rms_px: f64,
 }
 
 /// Why an estimator could not produce a pose.
@@ -119,6 +137,12 @@ pub trait PoseEstimator: Send {
     /// frame (m/s, rad/s), held for `dt` seconds. An estimator that predicts (the EKF)
     /// uses it as the control input of its next prediction; the others ignore it.
     fn camera_motion(&mut self, _camera_twist: &nalgebra::Vector6<f64>, _dt: f64) {}
+
+    /// For estimators that reject outliers (RANSAC): which correspondences of the last
+    /// successful `estimate` are inliers, one flag each. `None` for the others.
+    fn inliers(&self) -> Option<&[bool]> {
+        None
+    }
 }
 
 /// The estimators vservo offers, by name.
@@ -265,6 +289,92 @@ pub fn finish(
         camera_from_target,
         reprojection_rms_px: Some(rms),
         iterations,
+        alternative: None,
+    })
+}
+
+/// Sum of squared reprojection errors (pixels²), `None` when a point is not in front.
+pub(crate) fn squared_reprojection(
+    k: &Intrinsics,
+    pose: &Pose,
+    object_points: &[Point3<f64>],
+    image_points: &[Point2<f64>],
+) -> Option<f64> {
+    let r = pose.rotation.to_rotation_matrix();
+    let t = pose.translation.vector;
+    let mut sum = 0.0;
+    for (p, m) in object_points.iter().zip(image_points) {
+        let pc = r * p.coords + t;
+        if !(pc.z > 0.0) {
+            return None;
+        }
+        let iz = 1.0 / pc.z;
+        let du = k.fx * pc.x * iz + k.cx - m.x;
+        let dv = k.fy * pc.y * iz + k.cy - m.y;
+        sum += du * du + dv * dv;
+    }
+    Some(sum)
+}
+
+/// Object points whose smallest spread (√eigenvalue of the covariance) is below this
+/// fraction of the largest are treated as planar; a second spread below it means
+/// collinear points.
+pub(crate) const FLAT_RATIO: f64 = 1e-5;
+
+/// All object points count as one when their spread is below this fraction of
+/// (1 m + the distance of their centroid from the origin).
+const COINCIDENT: f64 = 1e-10;
+
+/// The centroid and principal axes of the object points (EPnP's control points, SQPnP's
+/// and IPPE's plane frame).
+pub(crate) struct PrincipalFrame {
+    /// Centroid of the object points.
+    pub centroid: Vector3<f64>,
+    /// Principal directions, largest spread first (unit vectors, right-handed).
+    pub axes: [Vector3<f64>; 3],
+    /// The spread along each axis, √eigenvalue of the covariance.
+    pub spread: [f64; 3],
+    /// True when the third spread vanishes (below [`FLAT_RATIO`] of the first).
+    pub planar: bool,
+}
+
+/// The principal frame of checked (finite) points; an error when they coincide or are
+/// collinear.
+pub(crate) fn principal_frame(points: &[Point3<f64>]) -> Result<PrincipalFrame, EstimateError> {
+    let n = points.len() as f64;
+    let centroid = points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p.coords - centroid;
+        cov += d * d.transpose();
+    }
+    cov /= n;
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let spread = order.map(|i| eig.eigenvalues[i].max(0.0).sqrt());
+    let mut axes = order.map(|i| eig.eigenvectors.column(i).into_owned());
+    if !spread.iter().all(|s| s.is_finite()) || !axes.iter().all(|a| a.iter().all(|x| x.is_finite())) {
+        return Err(EstimateError::InvalidInput { what: "object points" });
+    }
+    if spread[0] <= COINCIDENT * (1.0 + centroid.norm()) {
+        return Err(EstimateError::Degenerate {
+            what: "all object points coincide",
+        });
+    }
+    if spread[1] <= FLAT_RATIO * spread[0] {
+        return Err(EstimateError::Degenerate {
+            what: "the object points are collinear",
+        });
+    }
+    if axes[0].cross(&axes[1]).dot(&axes[2]) < 0.0 {
+        axes[2] = -axes[2];
+    }
+    Ok(PrincipalFrame {
+        centroid,
+        axes,
+        spread,
+        planar: spread[2] <= FLAT_RATIO * spread[0],
     })
 }
 
@@ -292,15 +402,62 @@ pub fn renamed(error: EstimateError, method: &'static str) -> EstimateError {
 pub struct EstimatorParams {
     /// POSIT's iteration parameters.
     pub posit: PositParams,
-    /// EPnP's parameters (Gauss–Newton is switched on by the `epnp-gn` method).
+    /// EPnP's parameters (the `epnp-gn` method always refines).
     pub epnp: EpnpParams,
     /// The EKF's tuning.
     pub ekf: EkfParams,
+    /// The Levenberg–Marquardt refinement's parameters, for every `"refine": "lm"`.
+    pub lm: LmParams,
+}
+
+impl EstimatorParams {
+    /// Check ranges; on failure, the field (relative to `estimator_params`) and what
+    /// was expected.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let fail = |field: &str, message: String| Err((field.to_string(), message));
+        let positive = |field: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                fail(field, format!("expected a positive number, got {x}"))
+            }
+        };
+        let count = |field: &str, x: usize, low: usize, high: usize| {
+            if (low..=high).contains(&x) {
+                Ok(())
+            } else {
+                fail(field, format!("expected {low} to {high}, got {x}"))
+            }
+        };
+        positive("posit.tolerance", self.posit.tolerance)?;
+        count("posit.max_iterations", self.posit.max_iterations, 1, 10_000)?;
+        positive("ekf.r", self.ekf.r)?;
+        if !(self.ekf.q.is_finite() && self.ekf.q >= 0.0) {
+            return fail("ekf.q", format!("expected a non-negative number, got {}", self.ekf.q));
+        }
+        positive("ekf.initial_position_std", self.ekf.initial_position_std)?;
+        positive("ekf.initial_angle_std", self.ekf.initial_angle_std)?;
+        positive("ekf.initial_rate_std", self.ekf.initial_rate_std)?;
+        count("lm.max_iterations", self.lm.max_iterations, 0, 1000)?;
+        positive("lm.tolerance", self.lm.tolerance)?;
+        Ok(())
+    }
+
+    /// The refinement asked for after `method` (`epnp-gn` always refines; the EKF is
+    /// never refined).
+    pub fn refine_for(&self, method: Method) -> Refine {
+        match method {
+            Method::Posit | Method::PositCentroid => self.posit.refine,
+            Method::Epnp => self.epnp.refine,
+            Method::EpnpGn => Refine::Lm,
+            Method::Ekf => Refine::None,
+        }
+    }
 }
 
 /// Build an estimator by method. `period` is the time between frames (s), used by the EKF.
 pub fn make_estimator(method: Method, params: &EstimatorParams, period: f64) -> Box<dyn PoseEstimator> {
-    match method {
+    let base: Box<dyn PoseEstimator> = match method {
         Method::Posit => Box::new(Posit::new(PositParams {
             reference: PositReference::ObservedPoint,
             ..params.posit
@@ -309,15 +466,12 @@ pub fn make_estimator(method: Method, params: &EstimatorParams, period: f64) -> 
             reference: PositReference::ImageCentroid,
             ..params.posit
         })),
-        Method::Epnp => Box::new(Epnp::new(EpnpParams {
-            gauss_newton: false,
-            ..params.epnp
-        })),
-        Method::EpnpGn => Box::new(Epnp::new(EpnpParams {
-            gauss_newton: true,
-            ..params.epnp
-        })),
+        Method::Epnp | Method::EpnpGn => Box::new(Epnp::new()),
         Method::Ekf => Box::new(Ekf::new(params.ekf, period)),
+    };
+    match params.refine_for(method) {
+        Refine::None => base,
+        Refine::Lm => Box::new(Refined::new(base, method.as_str(), params.lm)),
     }
 }
 
@@ -332,6 +486,6 @@ mod tests {
             let json = serde_json::to_string(&m).unwrap();
             assert_eq!(json, format!("\"{}\"", m.as_str()));
         }
-        assert!("sqpnp".parse::<Method>().unwrap_err().contains("expected one of"));
+        assert!("sqpn".parse::<Method>().unwrap_err().contains("expected one of"));
     }
 }

@@ -24,7 +24,7 @@
 //! POSIT needs at least 4 non-coplanar points; coplanar input is refused with
 //! [`EstimateError::CoplanarPoints`].
 
-use super::{check_input, finish, EstimateError, PoseEstimate, PoseEstimator};
+use super::{check_input, finish, EstimateError, PoseEstimate, PoseEstimator, Refine};
 use crate::camera::Intrinsics;
 use crate::geometry::Pose;
 use nalgebra::{Isometry3, Matrix3, Point2, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -53,6 +53,8 @@ pub struct PositParams {
     /// The reference point (set by the method name: `posit` or `posit-centroid`).
     #[serde(skip)]
     pub reference: PositReference,
+    /// Refine the pose afterwards on the reprojection error (`"lm"`).
+    pub refine: Refine,
 }
 
 impl Default for PositParams {
@@ -61,6 +63,7 @@ impl Default for PositParams {
             tolerance: 1e-9,
             max_iterations: 100,
             reference: PositReference::ObservedPoint,
+            refine: Refine::None,
         }
     }
 }

@@ -311,7 +311,11 @@ pub fn viewer_on_path() -> bool {
 /// The colour of the ground truth (or the desired value) in every view.
 pub const TRUTH_COLOR: [u8; 3] = [235, 235, 235];
 
-/// One colour per estimator, the same in every view.
+/// The colour of the PBVS run with the true pose in the loop.
+pub const TRUE_POSE_IN_LOOP_COLOR: [u8; 3] = [240, 200, 40];
+
+/// One colour per estimator, the same in every view (with [`TRUTH_COLOR`] and
+/// [`TRUE_POSE_IN_LOOP_COLOR`], every colour of a recording is here).
 pub fn method_color(method: Method) -> [u8; 3] {
     match method {
         Method::Posit => [255, 127, 14],

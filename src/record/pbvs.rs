@@ -13,7 +13,7 @@ use super::blueprint::{
 use super::pose_estimation::FigureEntry;
 use super::{
     log_pinhole, log_scalar, log_scenario, log_series_style, log_target, method_color, pixels_f32, set_time, transform,
-    RecordError, TRUTH_COLOR,
+    RecordError, TRUE_POSE_IN_LOOP_COLOR, TRUTH_COLOR,
 };
 use crate::geometry::{pose_distance, vector_from_pose, Pose};
 use crate::scenario::Scenario;
@@ -72,7 +72,7 @@ const SERVO_VIEWS: [(&str, &str); 2] = [
 /// The colour of a source: the estimator's, or the truth's.
 pub fn source_color(source: PoseSource) -> [u8; 3] {
     match source {
-        PoseSource::Truth => [240, 200, 40],
+        PoseSource::Truth => TRUE_POSE_IN_LOOP_COLOR,
         PoseSource::Estimator(m) => method_color(m),
     }
 }
