@@ -144,13 +144,19 @@ fn near_collinear_points_are_errors_never_nan() {
 }
 
 /// Very close (a 2 cm cube 6 cm away) and very far (the 10 cm cube 50 m away, ~1.2 px
-/// across): noise-free, POSIT and EPnP are still exact up to the conditioning; with
-/// 1 px noise far away the estimate is poor, but an error or a finite pose.
+/// across): noise-free, POSIT, EPnP, SQPnP and RANSAC are still exact up to the
+/// conditioning (IPPE refuses the cube: not planar); with 1 px noise far away the
+/// estimate is poor, but an error or a finite pose.
 #[test]
 fn targets_very_close_and_very_far() {
     let close = Target::cube(0.02).points3();
     let truth = pose(0.002, -0.001, 0.06, 0.3, 0.2, -0.1);
     for (m, r) in all_estimators(&close, &project(&truth, &close)) {
+        if m == Method::Ippe {
+            // IPPE is for planar targets
+            assert_eq!(r, Err(EstimateError::NotPlanar { method: "ippe" }));
+            continue;
+        }
         let est = r.unwrap_or_else(|e| panic!("{m} close: {e}"));
         let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
         let tol = if m == Method::PositCentroid { 5e-3 } else { 1e-6 };
@@ -162,7 +168,7 @@ fn targets_very_close_and_very_far() {
     let results = all_estimators(&cube, &image);
     assert_error_or_finite(&results, &cube);
     for (m, r) in &results {
-        if let (Method::Epnp | Method::EpnpGn | Method::Posit, Ok(est)) = (m, r) {
+        if let (Method::Epnp | Method::EpnpGn | Method::Posit | Method::Sqpnp | Method::Ransac, Ok(est)) = (m, r) {
             let (dt, _) = pose_distance(&est.camera_from_target, &far);
             assert!(dt < 0.5, "{m} far, noise-free: {dt} m");
         }

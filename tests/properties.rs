@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vservo::camera::{Camera, ImageNoise, NoiseModel};
-use vservo::estimate::{make_estimator, Ekf, EkfParams, EstimatorParams, Method, PoseEstimator};
+use vservo::estimate::{make_estimator, Ekf, EkfParams, EstimatorParams, Method, PoseEstimator, TargetShape};
 use vservo::geometry::{pose_distance, pose_is_finite, Pose};
 use vservo::robot::dh::{DhLink, SerialArm};
 use vservo::robot::limits::JointLimits;
@@ -100,9 +100,9 @@ proptest! {
     }
 }
 
-/// Errors grow with pixel noise and with outliers, for every estimator: the RMS pose
-/// error over 400 frames of the paper's cube is ordered noise-free < 1 px < 1 px + 10 %
-/// outliers (50 px), and nothing is NaN.
+/// Errors grow with pixel noise and with outliers, for every estimator but RANSAC: the
+/// RMS pose error over 400 frames of the paper's cube is ordered noise-free < 1 px <
+/// 1 px + 10 % outliers (50 px); RANSAC's does not grow with the outliers; nothing is NaN.
 #[test]
 fn errors_grow_with_noise_and_outliers() {
     let object = Target::cube(0.1).points3();
@@ -123,6 +123,9 @@ fn errors_grow_with_noise_and_outliers() {
         },
     ];
     for m in Method::ALL {
+        if m.needs() == Some(TargetShape::Planar) {
+            continue; // IPPE: the cube is not planar
+        }
         let mut rms = Vec::new();
         for noise in &levels {
             let mut rng = ChaCha8Rng::seed_from_u64(2016);
@@ -151,8 +154,15 @@ fn errors_grow_with_noise_and_outliers() {
             rms[2].0 * 1e3,
             rms[2].1.to_degrees()
         );
-        assert!(rms[0].0 < rms[1].0 && rms[1].0 < rms[2].0, "{m}: translation {rms:?}");
-        assert!(rms[0].1 < rms[1].1 && rms[1].1 < rms[2].1, "{m}: rotation {rms:?}");
+        assert!(rms[0].0 < rms[1].0 && rms[0].1 < rms[1].1, "{m}: {rms:?}");
+        if m == Method::Ransac {
+            // robust: the outliers are rejected and the error stays near that of the
+            // noise alone (measured 1.19× / 1.08×: a rejected corner leaves 7 points; the
+            // others grow 7–30×)
+            assert!(rms[2].0 < 1.3 * rms[1].0 && rms[2].1 < 1.2 * rms[1].1, "{m}: {rms:?}");
+        } else {
+            assert!(rms[1].0 < rms[2].0 && rms[1].1 < rms[2].1, "{m}: {rms:?}");
+        }
     }
 }
 

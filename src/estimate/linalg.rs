@@ -1,17 +1,21 @@
 //! Small dense kernels shared by the estimators, on row-major fixed-size arrays (sizes
 //! known at compile time, so the loops unroll and vectorise; a block of K vectors is
 //! stored as D rows of K): Cholesky and LDLᵀ solves, least squares by Householder QR,
-//! cyclic Jacobi for 4 × 4 symmetric matrices, and the rotation nearest to a 3 × 3
-//! matrix by polar iteration.
+//! cyclic Jacobi for 4 × 4 symmetric matrices, column-pivoted QR for near-null spaces,
+//! and the rotation nearest to a 3 × 3 matrix (polar iteration; Markley's FOAM and
+//! Davenport's quaternion method for any matrix).
 //!
 //! References: G. H. Golub & C. F. Van Loan, *Matrix Computations* (4th ed., 2013) for
 //! the factorisations and Jacobi's method (§4.2, §5.2, §5.4.2, §8.5); N. J. Higham,
 //! "Computing the polar decomposition — with applications", SIAM J. Sci. Stat. Comput.
-//! 7(4), 1986, for the scaled Newton iteration.
+//! 7(4), 1986, for the scaled Newton iteration; F. L. Markley's FOAM (1993) and
+//! P. B. Davenport's q-method as in B. K. P. Horn, "Closed-form solution of absolute
+//! orientation using unit quaternions", JOSA A 4(4), 1987, for the nearest rotation of
+//! any matrix.
 #![allow(clippy::needless_range_loop)]
 
 use crate::geometry::nearest_rotation;
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion};
 
 /// In-place Cholesky factorisation `A = L Lᵀ`, row by row (the lower triangle receives
 /// `L`). Returns the reciprocals of L's diagonal, or `None` when `A` is not
@@ -278,10 +282,170 @@ pub(crate) fn polar_rotation(h: &Matrix3<f64>) -> Option<Rotation3<f64>> {
     Some(Rotation3::from_matrix_unchecked(r))
 }
 
+/// The rotation `R` maximising `tr(Rᵀ B)`, i.e. nearest to `B` in the Frobenius norm over
+/// SO(3), for any finite `B` (also when `det B ≤ 0` or `B` is rank-deficient: the
+/// `U·diag(1, 1, det(UVᵀ))·Vᵀ` of its SVD, unique when rank B ≥ 2). `None` for non-finite
+/// input.
+///
+/// In closed form as in Markley's FOAM (F. L. Markley, "Attitude determination using
+/// vector observations: a fast optimal matrix algorithm", J. Astronaut. Sci. 41(2),
+/// 1993): the largest root `λ = σ1 + σ2 ± σ3` of
+/// `(λ² − |B|²)² − 8λ·det B − 4|adj B|² = 0` (Newton from the upper bound `√3·|B|`),
+/// then `R = ((λ² + |B|²)·B + 2λ·adj(B)ᵀ − 2·B·Bᵀ·B) / (λ(λ² − |B|²) − 2·det B)`,
+/// polished by one Newton–Schulz step. When
+/// the denominator vanishes (the nearest rotation is not unique), Davenport's q-method
+/// decides instead.
+pub(crate) fn nearest_rotation_of_any(b: &Matrix3<f64>) -> Option<Rotation3<f64>> {
+    if !b.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let b2 = b.norm_squared();
+    let det = b.determinant();
+    let adj_t = Matrix3::from_columns(&[
+        b.column(1).cross(&b.column(2)),
+        b.column(2).cross(&b.column(0)),
+        b.column(0).cross(&b.column(1)),
+    ]);
+    let adj2 = adj_t.norm_squared();
+    let mut lambda = (3.0 * b2).sqrt();
+    for _ in 0..30 {
+        let u = lambda * lambda - b2;
+        let p = u * u - 8.0 * lambda * det - 4.0 * adj2;
+        let dp = 4.0 * lambda * u - 8.0 * det;
+        if !(dp > 0.0) {
+            break;
+        }
+        let step = p / dp;
+        lambda -= step;
+        if step.abs() <= 1e-15 * lambda.abs() {
+            break;
+        }
+    }
+    let denominator = lambda * (lambda * lambda - b2) - 2.0 * det;
+    if denominator.abs() > 1e-8 * b2 * b2.sqrt() && lambda.is_finite() {
+        let r = (b * (lambda * lambda + b2) + adj_t * (2.0 * lambda) - b * b.transpose() * b * 2.0) / denominator;
+        if (r.transpose() * r - Matrix3::identity()).norm() < 1e-6 && r.determinant() > 0.0 {
+            // one Newton–Schulz step R(3I − RᵀR)/2 squares the remaining error
+            let r = r * (Matrix3::identity() * 3.0 - r.transpose() * r) * 0.5;
+            return Some(Rotation3::from_matrix_unchecked(r));
+        }
+    }
+    davenport(b)
+}
+
+/// Davenport's q-method: the unit quaternion of the rotation maximising `tr(Rᵀ B)` is
+/// the eigenvector of the largest eigenvalue of Horn's symmetric 4 × 4 matrix built from
+/// `S = Bᵀ` (B. K. P. Horn, JOSA A 4(4), 1987).
+fn davenport(b: &Matrix3<f64>) -> Option<Rotation3<f64>> {
+    // S_xy = B_yx; Horn's N for max Σ b·(R a) = tr(R S)
+    let s = |x: usize, y: usize| b[(y, x)];
+    let (sxx, sxy, sxz) = (s(0, 0), s(0, 1), s(0, 2));
+    let (syx, syy, syz) = (s(1, 0), s(1, 1), s(1, 2));
+    let (szx, szy, szz) = (s(2, 0), s(2, 1), s(2, 2));
+    let n = [
+        [sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
+        [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
+        [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
+        [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
+    ];
+    let (_, v) = jacobi4(n);
+    let q = Quaternion::new(v[0][3], v[1][3], v[2][3], v[3][3]);
+    if !(q.norm() > 0.5) {
+        return None;
+    }
+    Some(UnitQuaternion::from_quaternion(q).to_rotation_matrix())
+}
+
+/// Column-pivoted Householder QR `A·Π = Q·R` of a D × D matrix (Golub & Van Loan
+/// §5.4.2). For a symmetric positive semi-definite `A` the last columns of `Q` span its
+/// near-null space, and the `|R_kk|` estimate the eigenvalues they belong to.
+pub(crate) struct PivotedQr<const D: usize> {
+    /// `|R_kk|`, non-increasing up to rounding.
+    pub diag: [f64; D],
+    /// Householder vectors: `v_k` in entries `k..` of row `k`.
+    reflectors: [[f64; D]; D],
+    /// `2 / v_kᵀv_k` (0: no reflection at step k).
+    betas: [f64; D],
+}
+
+impl<const D: usize> PivotedQr<D> {
+    /// Factor `a`.
+    pub fn new(a: &[[f64; D]; D]) -> Self {
+        let mut r = *a;
+        let mut reflectors = [[0.0; D]; D];
+        let mut betas = [0.0; D];
+        let mut diag = [0.0; D];
+        for k in 0..D {
+            // pivot: the remaining column of largest norm
+            let mut pivot = k;
+            let mut largest = -1.0;
+            for j in k..D {
+                let norm2: f64 = (k..D).map(|i| r[i][j] * r[i][j]).sum();
+                if norm2 > largest {
+                    largest = norm2;
+                    pivot = j;
+                }
+            }
+            if pivot != k {
+                for row in r.iter_mut() {
+                    row.swap(k, pivot);
+                }
+            }
+            let norm = largest.max(0.0).sqrt();
+            diag[k] = norm;
+            if !(norm > 0.0) {
+                continue;
+            }
+            let alpha = -norm.copysign(r[k][k]);
+            let mut vtv = 0.0;
+            for i in k..D {
+                let vi = if i == k { r[k][k] - alpha } else { r[i][k] };
+                reflectors[k][i] = vi;
+                vtv += vi * vi;
+            }
+            if !(vtv > 0.0) {
+                continue;
+            }
+            let beta = 2.0 / vtv;
+            betas[k] = beta;
+            for j in k + 1..D {
+                let dot: f64 = (k..D).map(|i| reflectors[k][i] * r[i][j]).sum();
+                let f = beta * dot;
+                for i in k..D {
+                    r[i][j] -= f * reflectors[k][i];
+                }
+            }
+        }
+        PivotedQr {
+            diag,
+            reflectors,
+            betas,
+        }
+    }
+
+    /// Column `j` of `Q = H_0·H_1 ⋯ H_{D−1}` (each column costs O(D²)).
+    pub fn q_column(&self, j: usize) -> [f64; D] {
+        let mut x = [0.0; D];
+        x[j] = 1.0;
+        for k in (0..D).rev() {
+            let beta = self.betas[k];
+            if beta == 0.0 {
+                continue;
+            }
+            let dot: f64 = (k..D).map(|i| self.reflectors[k][i] * x[i]).sum();
+            let f = beta * dot;
+            for i in k..D {
+                x[i] -= f * self.reflectors[k][i];
+            }
+        }
+        x
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Matrix4, Matrix6, SMatrix, UnitQuaternion, Vector6};
+    use nalgebra::{Matrix4, Matrix6, SMatrix, Vector6};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -371,5 +535,83 @@ mod tests {
             }
         }
         assert!(polar_rotation(&Matrix3::zeros()).is_none());
+    }
+
+    /// FOAM and Davenport's q-method against the SVD solution, for matrices near
+    /// rotations, with negative determinants, of rank 2, and arbitrary ones.
+    #[test]
+    fn nearest_rotation_of_any_matrix_matches_the_svd() {
+        let mut rng = ChaCha8Rng::seed_from_u64(22);
+        for i in 0..2000 {
+            let mut b: Matrix3<f64> = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            match i % 4 {
+                0 => {
+                    let r = UnitQuaternion::from_euler_angles(0.3, -1.1, 2.5).to_rotation_matrix();
+                    b = r.matrix() * 2.0 + b * 0.1;
+                }
+                1 => {
+                    // a reflection of a rotation: det < 0
+                    let r = UnitQuaternion::from_euler_angles(1.0, 0.2, -0.7).to_rotation_matrix();
+                    b = -r.matrix() + b * 0.05;
+                }
+                2 => {
+                    let c = b.column(0) * 0.3 - b.column(1);
+                    b.set_column(2, &c);
+                }
+                _ => {}
+            }
+            let svd = b.svd(true, true);
+            let (u, v_t) = (svd.u.unwrap(), svd.v_t.unwrap());
+            let mut d = Matrix3::identity();
+            d[(2, 2)] = f64::signum((u * v_t).determinant());
+            let reference = u * d * v_t;
+            let r = nearest_rotation_of_any(&b).unwrap();
+            assert!((davenport(&b).unwrap().matrix() - reference).norm() < 1e-7, "{b}");
+            // the same maximum of tr(RᵀB) (the maximiser is unique here)
+            let best = (reference.transpose() * b).trace();
+            assert!(
+                ((r.matrix().transpose() * b).trace() - best).abs() < 1e-10 * (1.0 + best.abs()),
+                "{b}"
+            );
+            assert!((r.matrix() - reference).norm() < 1e-7, "{b}");
+            assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+        }
+        assert!(nearest_rotation_of_any(&Matrix3::from_element(f64::NAN)).is_none());
+        // rank 0: any rotation is nearest; a rotation is returned
+        assert!(nearest_rotation_of_any(&Matrix3::zeros()).is_some());
+    }
+
+    /// Pivoted QR: `Q` orthonormal, `Qᵀ A Π` upper triangular with the returned diagonal,
+    /// and for a rank-deficient PSD matrix the last columns of `Q` span its null space.
+    #[test]
+    fn pivoted_qr_reveals_the_null_space() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        for rank in [9usize, 8, 6, 3] {
+            for _ in 0..50 {
+                let g = SMatrix::<f64, 9, 9>::from_fn(|_, c| if c < rank { rng.random_range(-1.0..1.0) } else { 0.0 });
+                let a = g * g.transpose();
+                let qr = PivotedQr::new(&to_array(&a));
+                let diag = qr.diag;
+                let columns: Vec<[f64; 9]> = (0..9).map(|c| qr.q_column(c)).collect();
+                let q = SMatrix::<f64, 9, 9>::from_fn(|r, c| columns[c][r]);
+                assert!((q.transpose() * q - SMatrix::<f64, 9, 9>::identity()).norm() < 1e-12);
+                let qta = q.transpose() * a;
+                // each row of QᵀA has norm ≥ its diagonal entry's; rows past the rank vanish
+                for k in 0..9 {
+                    if k >= rank {
+                        assert!(qta.row(k).norm() < 1e-12, "rank {rank}, row {k}");
+                        assert!(diag[k] < 1e-12, "rank {rank}, diag {k} = {}", diag[k]);
+                        assert!((a * q.column(k)).norm() < 1e-12, "null vector {k}");
+                    } else {
+                        assert!(diag[k] > 1e-9, "rank {rank}, diag {k} = {}", diag[k]);
+                    }
+                }
+                // |det A| = Π |R_kk| for full rank
+                if rank == 9 {
+                    let product: f64 = diag.iter().product();
+                    assert!((product - a.determinant().abs()).abs() < 1e-9 * product);
+                }
+            }
+        }
     }
 }

@@ -3,21 +3,28 @@
 //! correspondences and the camera intrinsics.
 //!
 //! One file per algorithm: [`posit`] (DeMenthon & Davis 1995), [`epnp`] (Lepetit,
-//! Moreno-Noguer & Fua 2009) and [`ekf`] (the paper's 12-state extended Kalman filter,
-//! which keeps state between frames). [`refine`] is the one Levenberg–Marquardt refinement any
+//! Moreno-Noguer & Fua 2009), [`sqpnp`] (Terzakis & Lourakis 2020, the global minimum
+//! of an object-space error), [`ippe`] (Collins & Bartoli 2014, planar targets, both
+//! solutions), [`ransac`] (RANSAC over the [`p3p`] solver of Persson & Nordberg 2018,
+//! robust to outliers) and [`ekf`] (the paper's 12-state extended Kalman filter, which
+//! keeps state between frames). [`refine`] is the one Levenberg–Marquardt refinement any
 //! of them can be followed by (`"refine": "lm"`; `epnp-gn` is EPnP with it); `linalg`
 //! holds the small dense kernels they share. A new solver is one new file, one
 //! [`Method`] variant and one arm in [`make_estimator`].
 //!
 //! Invariant: an estimator returns an [`EstimateError`] on degenerate input (too few
-//! points, coplanar points for POSIT, non-finite numbers,
+//! points, coplanar points for POSIT, non-coplanar points for IPPE, non-finite numbers,
 //! a solution behind the camera); it never panics and never returns a non-finite pose.
 
 pub mod ekf;
 pub mod epnp;
+pub mod ippe;
 mod linalg;
+pub mod p3p;
 pub mod posit;
+pub mod ransac;
 pub mod refine;
+pub mod sqpnp;
 
 use crate::camera::Intrinsics;
 use crate::geometry::{pose_is_finite, Pose};
@@ -28,8 +35,11 @@ use std::str::FromStr;
 
 pub use ekf::{Ekf, EkfParams};
 pub use epnp::{Epnp, EpnpParams};
+pub use ippe::{Ippe, IppeParams};
 pub use posit::{Posit, PositParams, PositReference};
+pub use ransac::{Ransac, RansacFinal, RansacParams};
 pub use refine::{LmParams, Refine, Refined};
+pub use sqpnp::{Sqpnp, SqpnpParams};
 
 /// A pose estimate and how well it explains the measurements.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,11 +49,11 @@ pub struct PoseEstimate {
     /// Root-mean-square reprojection error over the input points (pixels); `None` when
     /// the estimate explains no measurement (the EKF's prediction-only frames).
     pub reprojection_rms_px: Option<f64>,
-    /// Iterations the method used (POSIT iterations, EKF updates: 1), plus the
-    /// refinement's steps when it is refined.
+    /// Iterations the method used (POSIT iterations, SQP steps, RANSAC samples, EKF
+    /// updates: 1), plus the refinement's steps when it is refined.
     pub iterations: usize,
-    /// The other solution of an ambiguous problem, ranked second by reprojection error
-    /// (a planar target's second pose, the "flip"); `None` when the method gives one.
+    /// The other solution of an ambiguous problem, ranked second by reprojection error:
+    /// IPPE's second planar pose (the "flip"). `None` for the other methods.
     pub alternative: Option<AlternativePose>,
 }
 
@@ -86,6 +96,12 @@ pub enum EstimateError {
     /// The object points are (nearly) coplanar or collinear and the method needs a 3-D spread.
     #[error("{method} needs at least 4 non-coplanar object points; these are coplanar or collinear")]
     CoplanarPoints {
+        /// The method's name.
+        method: &'static str,
+    },
+    /// The method is for planar targets and the object points are not coplanar.
+    #[error("{method} needs coplanar object points (a planar target); these spread in 3-D")]
+    NotPlanar {
         /// The method's name.
         method: &'static str,
     },
@@ -163,19 +179,32 @@ pub enum Method {
     /// The paper's 12-state extended Kalman filter.
     #[serde(rename = "ekf")]
     Ekf,
+    /// SQPnP: the global minimum of an object-space error, planar or not.
+    #[serde(rename = "sqpnp")]
+    Sqpnp,
+    /// IPPE: planar targets only; both solutions, ranked.
+    #[serde(rename = "ippe")]
+    Ippe,
+    /// RANSAC over P3P, robust to outliers, refined on its inliers.
+    #[serde(rename = "ransac")]
+    Ransac,
 }
 
 impl Method {
     /// Every method, in display order.
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 8] = [
         Method::Posit,
         Method::PositCentroid,
         Method::Epnp,
         Method::EpnpGn,
         Method::Ekf,
+        Method::Sqpnp,
+        Method::Ippe,
+        Method::Ransac,
     ];
 
-    /// The method's name (`posit`, `posit-centroid`, `epnp`, `epnp-gn`, `ekf`).
+    /// The method's name (`posit`, `posit-centroid`, `epnp`, `epnp-gn`, `ekf`, `sqpnp`,
+    /// `ippe`, `ransac`).
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Posit => "posit",
@@ -183,6 +212,9 @@ impl Method {
             Method::Epnp => "epnp",
             Method::EpnpGn => "epnp-gn",
             Method::Ekf => "ekf",
+            Method::Sqpnp => "sqpnp",
+            Method::Ippe => "ippe",
+            Method::Ransac => "ransac",
         }
     }
 
@@ -190,6 +222,24 @@ impl Method {
     pub fn is_stateful(self) -> bool {
         matches!(self, Method::Ekf)
     }
+
+    /// What the method needs of the target's shape: POSIT a 3-D spread, IPPE a plane.
+    pub fn needs(self) -> Option<TargetShape> {
+        match self {
+            Method::Posit | Method::PositCentroid => Some(TargetShape::NonCoplanar),
+            Method::Ippe => Some(TargetShape::Planar),
+            _ => None,
+        }
+    }
+}
+
+/// A requirement on the target's points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TargetShape {
+    /// Points spread in 3-D (POSIT).
+    NonCoplanar,
+    /// Coplanar points (IPPE).
+    Planar,
 }
 
 impl fmt::Display for Method {
@@ -406,6 +456,12 @@ pub struct EstimatorParams {
     pub epnp: EpnpParams,
     /// The EKF's tuning.
     pub ekf: EkfParams,
+    /// SQPnP's parameters.
+    pub sqpnp: SqpnpParams,
+    /// IPPE's parameters.
+    pub ippe: IppeParams,
+    /// RANSAC's parameters.
+    pub ransac: RansacParams,
     /// The Levenberg–Marquardt refinement's parameters, for every `"refine": "lm"`.
     pub lm: LmParams,
 }
@@ -440,17 +496,31 @@ impl EstimatorParams {
         positive("ekf.initial_rate_std", self.ekf.initial_rate_std)?;
         count("lm.max_iterations", self.lm.max_iterations, 0, 1000)?;
         positive("lm.tolerance", self.lm.tolerance)?;
+        let r = &self.ransac;
+        positive("ransac.threshold_px", r.threshold_px)?;
+        if !(r.confidence > 0.0 && r.confidence < 1.0) {
+            return fail(
+                "ransac.confidence",
+                format!(
+                    "expected a probability between 0 and 1 (exclusive), got {}",
+                    r.confidence
+                ),
+            );
+        }
+        count("ransac.max_iterations", r.max_iterations, 1, 1_000_000)?;
         Ok(())
     }
 
-    /// The refinement asked for after `method` (`epnp-gn` always refines; the EKF is
-    /// never refined).
+    /// The refinement asked for after `method` (`epnp-gn` always refines; RANSAC refines
+    /// on its inliers itself, the EKF is never refined).
     pub fn refine_for(&self, method: Method) -> Refine {
         match method {
             Method::Posit | Method::PositCentroid => self.posit.refine,
             Method::Epnp => self.epnp.refine,
             Method::EpnpGn => Refine::Lm,
-            Method::Ekf => Refine::None,
+            Method::Sqpnp => self.sqpnp.refine,
+            Method::Ippe => self.ippe.refine,
+            Method::Ekf | Method::Ransac => Refine::None,
         }
     }
 }
@@ -467,6 +537,9 @@ pub fn make_estimator(method: Method, params: &EstimatorParams, period: f64) -> 
             ..params.posit
         })),
         Method::Epnp | Method::EpnpGn => Box::new(Epnp::new()),
+        Method::Sqpnp => Box::new(Sqpnp::new()),
+        Method::Ippe => Box::new(Ippe::new()),
+        Method::Ransac => Box::new(Ransac::new(params.ransac, params.lm)),
         Method::Ekf => Box::new(Ekf::new(params.ekf, period)),
     };
     match params.refine_for(method) {

@@ -18,8 +18,8 @@
 //! less than that fraction of the target's distance, or after
 //! [`LmParams::max_iterations`] steps (the pose is then the best found so far).
 //!
-//! Used as `"refine": "lm"` in an estimator's parameters and by the `epnp-gn` method
-//! (EPnP + this).
+//! Used as `"refine": "lm"` in an estimator's parameters, `--refine lm` on the command
+//! line, inside RANSAC on its inliers, and by the `epnp-gn` method (EPnP + this).
 //! [`PoseEstimate::iterations`] of a refined estimate adds the accepted steps to the
 //! method's own iterations.
 
@@ -487,6 +487,41 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The wrapper refines IPPE's two poses and ranks them again; its name and errors
+    /// are the method's.
+    #[test]
+    fn refined_wrapper_keeps_names_and_alternatives() {
+        let k = Camera::default().intrinsics();
+        let square: Vec<Point3<f64>> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .iter()
+            .map(|&(u, v)| Point3::new(0.05 * u, 0.05 * v, 0.0))
+            .collect();
+        let mut params = EstimatorParams::default();
+        params.ippe.refine = Refine::Lm;
+        let mut est = make_estimator(Method::Ippe, &params, 0.04);
+        assert_eq!(est.name(), "ippe");
+        let noise = PixelNoise { sigma: 1.0 };
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for _ in 0..100 {
+            let truth = pose_from_vector(&PoseVector::new(0.0, 0.01, 0.7, rng.random_range(-PI..PI), 0.3, -0.2));
+            let image: Vec<Point2<f64>> = square
+                .iter()
+                .map(|p| noise.apply(k.project(&(truth * p)), &mut rng))
+                .collect();
+            let plain = crate::estimate::Ippe::new().estimate(&k, &square, &image).unwrap();
+            let refined = est.estimate(&k, &square, &image).unwrap();
+            let alt = refined.alternative.expect("the second pose, refined");
+            assert!(refined.reprojection_rms_px.unwrap() <= alt.reprojection_rms_px);
+            assert!(refined.reprojection_rms_px.unwrap() <= plain.reprojection_rms_px.unwrap() + 1e-12);
+        }
+        assert!(matches!(
+            est.estimate(&k, &square[..3], &[Point2::new(0.0, 0.0); 3]),
+            Err(EstimateError::InsufficientCorrespondences { method: "ippe", .. })
+        ));
+        let gn = make_estimator(Method::EpnpGn, &EstimatorParams::default(), 0.04);
+        assert_eq!(gn.name(), "epnp-gn");
     }
 
     /// The wrapper keeps the method's name and names it in errors; it never reprojects

@@ -323,6 +323,9 @@ pub fn method_color(method: Method) -> [u8; 3] {
         Method::Epnp => [44, 190, 44],
         Method::EpnpGn => [190, 130, 255],
         Method::Ekf => [60, 150, 255],
+        Method::Sqpnp => [0, 190, 190],
+        Method::Ippe => [230, 110, 200],
+        Method::Ransac => [205, 133, 63],
     }
 }
 
