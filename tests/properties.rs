@@ -1,16 +1,21 @@
-//! Property tests (proptest) beyond the estimators' own (POSIT and EPnP noise-free
-//! recovery live in their modules): the EKF tracks random smooth paths; every
-//! estimator's error grows with pixel noise and outliers but stays finite; the
+//! Property tests (proptest) beyond the estimators' own: every method is exact on
+//! noise-free images of the cube, random clouds and planar targets with cameras that are
+//! not the paper's (fx ≠ fy, off-centre principal point); SQPnP reaches the Cramér–Rao
+//! bound; the EKF tracks random smooth paths; every estimator's error grows with pixel
+//! noise and outliers (RANSAC's does not grow with outliers) but stays finite; the
 //! kinematics (forward kinematics, Jacobian, controller angles) of the Catalyst-5T and
 //! of random DH arms.
 
-use nalgebra::{DMatrix, Matrix6xX, Point2, Point3};
+use nalgebra::{DMatrix, Isometry3, Matrix6, Matrix6xX, Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use vservo::camera::{Camera, ImageNoise, NoiseModel};
-use vservo::estimate::{make_estimator, Ekf, EkfParams, EstimatorParams, Method, PoseEstimator, TargetShape};
-use vservo::geometry::{pose_distance, pose_is_finite, Pose};
+use std::f64::consts::{FRAC_PI_2, PI};
+use vservo::camera::{Camera, ImageNoise, Intrinsics, NoiseModel, PixelNoise};
+use vservo::estimate::{
+    make_estimator, Ekf, EkfParams, EstimatorParams, Method, PoseEstimator, Refine, SqpnpParams, TargetShape,
+};
+use vservo::geometry::{pose_distance, pose_from_vector, pose_is_finite, Pose, PoseVector};
 use vservo::robot::dh::{DhLink, SerialArm};
 use vservo::robot::limits::JointLimits;
 use vservo::robot::{catalyst5t, ArmRobot};
@@ -34,6 +39,207 @@ fn image(truth: &Pose, object: &[Point3<f64>], noise: &ImageNoise, rng: &mut Cha
         .iter()
         .map(|p| noise.perturb(k.project(&(truth * p)), rng).0)
         .collect()
+}
+
+// ---------------------------------------------------------------- estimators
+
+/// A 3 × 3 grid of 10 cm and a 10 cm square, both z = 0.
+fn planar_targets() -> [Vec<Point3<f64>>; 2] {
+    let grid = (0..9)
+        .map(|i| Point3::new(0.05 * ((i % 3) as f64 - 1.0), 0.05 * ((i / 3) as f64 - 1.0), 0.0))
+        .collect();
+    let square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .map(|&(u, v)| Point3::new(0.05 * u, 0.05 * v, 0.0))
+        .collect();
+    [grid, square]
+}
+
+/// Every method on one noise-free image: exact to 1e-6 m and 1e-6 rad (DESIGN's
+/// reference values), the EKF also after an update on the same frame. Methods that
+/// refuse the target's shape (POSIT a plane, IPPE a 3-D one) must say so; posit-centroid
+/// is biased by design and only has to give a finite pose.
+fn assert_every_method_exact(k: &Intrinsics, object: &[Point3<f64>], truth: &Pose) -> Result<(), TestCaseError> {
+    let image: Vec<Point2<f64>> = object.iter().map(|p| k.project(&(truth * p))).collect();
+    let planar = object.iter().all(|p| p.z == 0.0);
+    for m in Method::ALL {
+        let mut est = make_estimator(m, &EstimatorParams::default(), 0.04);
+        let refused = match m.needs() {
+            Some(TargetShape::NonCoplanar) => planar,
+            Some(TargetShape::Planar) => !planar,
+            None => false,
+        };
+        let result = est.estimate(k, object, &image);
+        if refused {
+            prop_assert!(result.is_err(), "{m} should refuse this target");
+            continue;
+        }
+        let mut e = result.map_err(|e| TestCaseError::fail(format!("{m}: {e}")))?;
+        if m == Method::Ekf {
+            e = est
+                .estimate(k, object, &image)
+                .map_err(|e| TestCaseError::fail(format!("{m}: {e}")))?;
+        }
+        let (dt, dr) = pose_distance(&e.camera_from_target, truth);
+        if m == Method::PositCentroid {
+            prop_assert!(pose_is_finite(&e.camera_from_target));
+        } else {
+            prop_assert!(
+                dt < 1e-6 && dr < 1e-6,
+                "{m} on {} points: {dt:e} m {dr:e} rad",
+                object.len()
+            );
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// Noise-free images with intrinsics that are not the paper's (fx ≠ fy, principal
+    /// point off centre, so swapped or misplaced intrinsics would show): every method is
+    /// exact on the cube, on random clouds of 6–30 points and on planar targets (the
+    /// grid and the square, within 50° of face-on).
+    #[test]
+    fn every_method_is_exact_without_noise(
+        fx in 300.0..1500.0f64, aspect in 0.8..1.25f64, cx in 400.0..900.0f64, cy in 300.0..700.0f64,
+        depth in 0.4..1.5f64, x in -0.2..0.2f64, y in -0.2..0.2f64,
+        roll in -PI..PI, pitch in -FRAC_PI_2..FRAC_PI_2, yaw in -PI..PI,
+        tilt in prop::array::uniform2(-0.87..0.87f64),
+        n in 6usize..=30, seed in any::<u64>(),
+    ) {
+        let k = Intrinsics { fx, fy: fx * aspect, cx, cy };
+        let truth = pose_from_vector(&PoseVector::new(x * depth, y * depth, depth, roll, pitch, yaw));
+        assert_every_method_exact(&k, &Target::cube(0.1).points3(), &truth)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let cloud: Vec<Point3<f64>> = (0..n)
+            .map(|_| Point3::new(rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)))
+            .collect();
+        assert_every_method_exact(&k, &cloud, &truth)?;
+        // planar targets facing the camera: the plane's normal z within 50° of −z_camera
+        let facing = UnitQuaternion::from_euler_angles(tilt[0], tilt[1], 0.0)
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+        let planar_truth = Isometry3::from_parts(Translation3::new(x * depth, y * depth, depth), facing);
+        for target in planar_targets() {
+            assert_every_method_exact(&k, &target, &planar_truth)?;
+        }
+    }
+}
+
+/// The Cramér–Rao lower bound of the pose for isotropic Gaussian pixel noise σ at a pose:
+/// the Fisher information `JᵀJ/σ²` of the 2n pixel coordinates in the parameters
+/// `(t, θ)` (`t` the translation of `camera_from_target`, `θ` a rotation `exp([θ]×)·R`),
+/// with `J` by central finite differences of the projection; the bounds on the RMS
+/// translation error and rotation angle are √tr of the two 3 × 3 blocks of its inverse.
+/// (A test-local helper: the product's `crlb.rs`, when it lands, can replace it.)
+fn crlb(k: &Intrinsics, pose: &Pose, object: &[Point3<f64>], sigma: f64) -> (f64, f64) {
+    let h = 1e-7;
+    let moved = |d: &[f64; 6]| {
+        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5])) * pose.rotation;
+        Isometry3::from_parts(
+            Translation3::from(pose.translation.vector + Vector3::new(d[0], d[1], d[2])),
+            rotation,
+        )
+    };
+    let mut fisher = Matrix6::<f64>::zeros();
+    for p in object {
+        let columns: [[f64; 2]; 6] = std::array::from_fn(|i| {
+            let mut d = [0.0; 6];
+            d[i] = h;
+            let a = k.project(&(moved(&d) * p));
+            d[i] = -h;
+            let b = k.project(&(moved(&d) * p));
+            [(a.x - b.x) / (2.0 * h), (a.y - b.y) / (2.0 * h)]
+        });
+        for i in 0..6 {
+            for j in 0..6 {
+                fisher[(i, j)] += (columns[i][0] * columns[j][0] + columns[i][1] * columns[j][1]) / (sigma * sigma);
+            }
+        }
+    }
+    let cov = fisher.try_inverse().expect("the pose is observable");
+    (
+        (cov[(0, 0)] + cov[(1, 1)] + cov[(2, 2)]).sqrt(),
+        (cov[(3, 3)] + cov[(4, 4)] + cov[(5, 5)]).sqrt(),
+    )
+}
+
+/// SQPnP against the Cramér–Rao bound: 300 seeded trials, 1 px noise, the cube 0.5 m
+/// away at random orientations (the paper's camera). The RMS errors are within 1.15× /
+/// 1.05× the bound in translation / rotation (the bound's RMS over the same poses, about
+/// 2.04 mm / 9.30 mrad). The other methods' ratios are printed for the README.
+#[test]
+fn sqpnp_reaches_the_cramer_rao_bound() {
+    let k = Camera::default().intrinsics();
+    let cube = Target::cube(0.1).points3();
+    let noise = PixelNoise { sigma: 1.0 };
+    let mut rng = ChaCha8Rng::seed_from_u64(2020);
+    let refined = EstimatorParams {
+        sqpnp: SqpnpParams { refine: Refine::Lm },
+        ..EstimatorParams::default()
+    };
+    let mut methods: Vec<(String, Box<dyn PoseEstimator>)> = [
+        Method::Sqpnp,
+        Method::Epnp,
+        Method::EpnpGn,
+        Method::Posit,
+        Method::Ransac,
+    ]
+    .iter()
+    .map(|&m| (m.to_string(), make_estimator(m, &EstimatorParams::default(), 0.04)))
+    .collect();
+    methods.push(("sqpnp + lm".into(), make_estimator(Method::Sqpnp, &refined, 0.04)));
+    let trials = 300;
+    let mut bound = [0.0; 2];
+    let mut errors = vec![[0.0; 2]; methods.len()];
+    for _ in 0..trials {
+        let truth = pose_from_vector(&PoseVector::new(
+            0.0,
+            0.0,
+            0.5,
+            rng.random_range(-PI..PI),
+            rng.random_range(-FRAC_PI_2..FRAC_PI_2),
+            rng.random_range(-PI..PI),
+        ));
+        let image: Vec<Point2<f64>> = cube
+            .iter()
+            .map(|p| noise.apply(k.project(&(truth * p)), &mut rng))
+            .collect();
+        let (bt, br) = crlb(&k, &truth, &cube, noise.sigma);
+        bound[0] += bt * bt;
+        bound[1] += br * br;
+        for ((name, est), acc) in methods.iter_mut().zip(errors.iter_mut()) {
+            let e = est
+                .estimate(&k, &cube, &image)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            let (dt, dr) = pose_distance(&e.camera_from_target, &truth);
+            acc[0] += dt * dt;
+            acc[1] += dr * dr;
+        }
+    }
+    let bound = [(bound[0] / trials as f64).sqrt(), (bound[1] / trials as f64).sqrt()];
+    eprintln!("Cramér–Rao bound: {:.3} mm, {:.3} mrad", bound[0] * 1e3, bound[1] * 1e3);
+    let mut ratios = Vec::new();
+    for ((name, _), e) in methods.iter().zip(&errors) {
+        let rms = [(e[0] / trials as f64).sqrt(), (e[1] / trials as f64).sqrt()];
+        let ratio = [rms[0] / bound[0], rms[1] / bound[1]];
+        eprintln!(
+            "{name:<12} RMS {:.3} mm {:.3} mrad = {:.3}× / {:.3}× the bound",
+            rms[0] * 1e3,
+            rms[1] * 1e3,
+            ratio[0],
+            ratio[1]
+        );
+        ratios.push(ratio);
+    }
+    // the bound itself: the reference figures of the paper's camera and cube
+    assert!(
+        (bound[0] / 2.04e-3 - 1.0).abs() < 0.05 && (bound[1] / 9.30e-3 - 1.0).abs() < 0.05,
+        "{bound:?}"
+    );
+    assert!(ratios[0][0] <= 1.15 && ratios[0][1] <= 1.05, "sqpnp: {:?}", ratios[0]);
 }
 
 proptest! {
