@@ -6,7 +6,7 @@ use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use vservo::app::{self, AppError};
-use vservo::estimate::Method;
+use vservo::estimate::{Method, Refine};
 use vservo::live;
 use vservo::record::view::{ServeConfig, DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT};
 use vservo::record::{Sink, DEFAULT_CONNECT_URL};
@@ -211,13 +211,21 @@ enum Command {
     /// Estimate a pose from your own 2-D–3-D correspondences; prints JSON.
     #[command(
         after_help = "Input: {\"camera\": {\"fx\": 600, \"fy\": 600, \"cx\": 640, \"cy\": 512}, \
-        \"object_points\": [[x, y, z], ...], \"image_points\": [[u, v], ...]}\n\
-        Example:\n  vservo estimate --method epnp --input points.json\n  cat points.json | vservo estimate --method posit --input -"
+        \"object_points\": [[x, y, z], ...], \"image_points\": [[u, v], ...]} and optionally \
+        \"estimator_params\" as in a scenario (e.g. {\"ransac\": {\"threshold_px\": 3}}).\n\
+        Examples:\n  vservo estimate --method sqpnp --input points.json\n  \
+        vservo estimate --method epnp --refine lm --input points.json\n  \
+        cat points.json | vservo estimate --method ransac --input -"
     )]
     Estimate {
-        /// posit, posit-centroid, epnp or epnp-gn.
+        /// posit, posit-centroid, epnp, epnp-gn, sqpnp, ippe (planar targets; prints the
+        /// second pose as "alternative") or ransac (outliers; prints "inliers").
         #[arg(long)]
         method: String,
+        /// lm: refine the pose by Levenberg–Marquardt on the reprojection error (RANSAC:
+        /// on its inliers, its default); none: the input's `estimator_params` decide.
+        #[arg(long, value_name = "lm|none", default_value = "none")]
+        refine: String,
         /// The input file, or `-` for standard input.
         #[arg(long, value_name = "FILE")]
         input: PathBuf,
@@ -521,10 +529,13 @@ fn execute(command: Command) -> Result<(), AppError> {
             }
             Ok(())
         }
-        Command::Estimate { method, input } => {
+        Command::Estimate { method, refine, input } => {
             let method: Method = method
                 .parse()
                 .map_err(|e: String| AppError::Input(format!("--method: {e}")))?;
+            let refine: Refine = refine
+                .parse()
+                .map_err(|e: String| AppError::Input(format!("--refine: {e}")))?;
             let (text, source) = if input.as_os_str() == "-" {
                 let mut s = String::new();
                 if std::io::stdin().is_terminal() {
@@ -540,7 +551,7 @@ fn execute(command: Command) -> Result<(), AppError> {
                 (s, input.display().to_string())
             };
             let parsed = app::parse_estimate_input(&text, &source)?;
-            let out = app::estimate(method, &parsed, &source)?;
+            let out = app::estimate(method, refine, &parsed, &source)?;
             let json = serde_json::to_string_pretty(&out).map_err(|e| AppError::Run(e.to_string()))?;
             println!("{json}");
             Ok(())

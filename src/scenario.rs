@@ -473,9 +473,9 @@ pub fn distinct_points(points: &[[f64; 3]]) -> usize {
 /// first) tell a 3-D cloud from a plane or a line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PointSpread {
-    /// A 3-D spread: every estimator can use it.
+    /// A 3-D spread: every estimator but IPPE can use it.
     Spatial,
-    /// (Nearly) in one plane: POSIT refuses it, EPnP uses its planar case.
+    /// (Nearly) in one plane: POSIT refuses it; EPnP, SQPnP and IPPE handle it.
     Planar,
     /// (Nearly) on one line: no estimator can recover a pose.
     Collinear,
@@ -893,9 +893,12 @@ impl Scenario {
                 "target.points: the points are (nearly) collinear: no estimator can recover a pose from them".into(),
             ),
             PointSpread::Planar if !posit.is_empty() => out.push(format!(
-                "target.points: the points are coplanar: {} will refuse every frame (POSIT needs non-coplanar points); EPnP handles planar targets",
+                "target.points: the points are coplanar: {} will refuse every frame (POSIT needs non-coplanar points); EPnP, SQPnP and IPPE handle planar targets",
                 posit.join(", ")
             )),
+            PointSpread::Spatial if self.estimators.contains(&Method::Ippe) => out.push(
+                "target.points: the points are not coplanar: ippe will refuse every frame (IPPE is for planar targets)".into(),
+            ),
             _ => {}
         }
         if self.noise.outlier_fraction > 0.0 && self.noise.outlier_offset_px == 0.0 {
@@ -1044,6 +1047,26 @@ mod tests {
         );
         assert_eq!(field_of("\"name\": \"t\"", "\"name\": \"../x\""), "name");
         assert_eq!(
+            with("\"estimator_params\": {\"lm\": {\"tolerance\": 0}}"),
+            "estimator_params.lm.tolerance"
+        );
+        assert_eq!(
+            with("\"estimator_params\": {\"ransac\": {\"confidence\": 1.0}}"),
+            "estimator_params.ransac.confidence"
+        );
+        assert_eq!(
+            with("\"estimator_params\": {\"ransac\": {\"threshold_px\": -1}}"),
+            "estimator_params.ransac.threshold_px"
+        );
+        assert_eq!(
+            with("\"estimator_params\": {\"ransac\": {\"max_iterations\": 0}}"),
+            "estimator_params.ransac.max_iterations"
+        );
+        assert_eq!(
+            with("\"estimator_params\": {\"sqpnp\": {\"refine\": \"gn\"}}"),
+            "estimator_params.sqpnp.refine"
+        );
+        assert_eq!(
             with("\"estimator_params\": {\"epnp\": {\"gn_tolerance\": 0}}"),
             "estimator_params.epnp.gn_tolerance"
         );
@@ -1084,6 +1107,16 @@ mod tests {
         let s = Scenario::from_json(&line, "m.json").unwrap();
         assert!(s.warnings()[0].contains("collinear"));
         assert!(Scenario::from_json(MINIMAL, "m.json").unwrap().warnings().is_empty());
+        // IPPE on the cube
+        let ippe = MINIMAL.replace(
+            "\"estimators\": [\"posit\", \"epnp\"]",
+            "\"estimators\": [\"ippe\", \"epnp\"]",
+        );
+        let w = Scenario::from_json(&ippe, "m.json").unwrap().warnings();
+        assert!(
+            w.len() == 1 && w[0].contains("not coplanar") && w[0].contains("ippe"),
+            "{w:?}"
+        );
         assert_eq!(point_spread(&Target::cube(0.1).points, 1e-5), PointSpread::Spatial);
         assert_eq!(distinct_points(&[[0.0; 3], [0.0; 3], [1.0, 0.0, 0.0]]), 2);
     }

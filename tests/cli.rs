@@ -74,7 +74,7 @@ fn estimate_recovers_a_known_pose_from_a_file_and_from_stdin() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("points.json");
     std::fs::write(&file, input.to_string()).unwrap();
-    for method in ["posit", "epnp", "epnp-gn"] {
+    for method in ["posit", "epnp", "epnp-gn", "sqpnp", "ransac"] {
         let out = vservo()
             .args(["estimate", "--method", method, "--input"])
             .arg(&file)
@@ -107,6 +107,68 @@ fn estimate_recovers_a_known_pose_from_a_file_and_from_stdin() {
     check_pose(&serde_json::from_slice(&out.stdout).unwrap(), &t, &rows, "epnp");
 }
 
+/// `--refine lm` refines (and says so), IPPE prints its second planar pose, RANSAC its
+/// inlier flags with the outlier marked.
+#[test]
+fn estimate_refines_prints_the_second_planar_pose_and_the_inliers() {
+    let (input, t, rows) = known_pose_input();
+    let run = |args: &[&str], input: &Value| -> Value {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("points.json");
+        std::fs::write(&file, input.to_string()).unwrap();
+        let out = vservo()
+            .arg("estimate")
+            .args(args)
+            .arg("--input")
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let v = run(&["--method", "sqpnp", "--refine", "lm"], &input);
+    check_pose(&v, &t, &rows, "sqpnp");
+    assert_eq!(v["refine"], "lm");
+    assert!(v.get("alternative").is_none() && v.get("inliers").is_none(), "{v}");
+    // a planar target: the square z = 0 of the same camera and pose
+    let mut planar = input.clone();
+    let corners = [
+        [-0.05, -0.05, 0.0],
+        [0.05, -0.05, 0.0],
+        [0.05, 0.05, 0.0],
+        [-0.05, 0.05, 0.0],
+    ];
+    let (fx, fy, cx, cy) = (820.0, 610.0, 701.5, 433.25);
+    let pose = pose_from_vector(&PoseVector::new(0.04, -0.03, 0.55, 0.3, -0.2, 0.25));
+    planar["object_points"] = json!(corners);
+    planar["image_points"] = json!(corners
+        .iter()
+        .map(|p| {
+            let c = pose * nalgebra::Point3::new(p[0], p[1], p[2]);
+            [fx * c.x / c.z + cx, fy * c.y / c.z + cy]
+        })
+        .collect::<Vec<_>>());
+    let v = run(&["--method", "ippe"], &planar);
+    check_pose(&v, &t, &rows, "ippe");
+    let alt = &v["alternative"];
+    for key in ["rotation", "translation", "rpy", "reprojection_rms_px"] {
+        assert!(!alt[key].is_null(), "alternative.{key} in {v}");
+    }
+    assert!(alt["reprojection_rms_px"].as_f64().unwrap() > v["reprojection_rms_px"].as_f64().unwrap());
+    // RANSAC with corner 5 moved by 60 px
+    let mut outlier = input.clone();
+    outlier["image_points"][5][0] = json!(outlier["image_points"][5][0].as_f64().unwrap() + 60.0);
+    let v = run(&["--method", "ransac"], &outlier);
+    check_pose(&v, &t, &rows, "ransac");
+    let flags: Vec<bool> = serde_json::from_value(v["inliers"].clone()).unwrap();
+    assert_eq!(flags, [true, true, true, true, true, false, true, true]);
+    assert_eq!(v["refine"], "lm");
+}
+
 #[test]
 fn estimate_rejects_bad_input_in_one_line_with_exit_code_2() {
     let (input, _, _) = known_pose_input();
@@ -121,7 +183,31 @@ fn estimate_rejects_bad_input_in_one_line_with_exit_code_2() {
     typo["camera"]["fz"] = json!(3.0);
     let typo_file = dir.path().join("typo.json");
     std::fs::write(&typo_file, typo.to_string()).unwrap();
+    let mut bad_params = input.clone();
+    bad_params["estimator_params"] = json!({"ransac": {"confidence": 1.5}});
+    let bad_params_file = dir.path().join("params.json");
+    std::fs::write(&bad_params_file, bad_params.to_string()).unwrap();
     let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "--method".into(),
+                "ransac".into(),
+                "--input".into(),
+                bad_params_file.display().to_string(),
+            ],
+            "estimator_params.ransac.confidence",
+        ),
+        (
+            vec![
+                "--method".into(),
+                "epnp".into(),
+                "--refine".into(),
+                "lmm".into(),
+                "--input".into(),
+                good.display().to_string(),
+            ],
+            "--refine",
+        ),
         (
             vec![
                 "--method".into(),

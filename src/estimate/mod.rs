@@ -511,6 +511,20 @@ impl EstimatorParams {
         Ok(())
     }
 
+    /// Ask for `refine` after `method` (what `--refine` does): in the method's own
+    /// parameters (RANSAC's final refinement on its inliers); `epnp-gn` always refines
+    /// and the EKF never does.
+    pub fn set_refine(&mut self, method: Method, refine: Refine) {
+        match method {
+            Method::Posit | Method::PositCentroid => self.posit.refine = refine,
+            Method::Epnp => self.epnp.refine = refine,
+            Method::Sqpnp => self.sqpnp.refine = refine,
+            Method::Ippe => self.ippe.refine = refine,
+            Method::Ransac => self.ransac.refine = refine,
+            Method::EpnpGn | Method::Ekf => {}
+        }
+    }
+
     /// The refinement asked for after `method` (`epnp-gn` always refines; RANSAC refines
     /// on its inliers itself, the EKF is never refined).
     pub fn refine_for(&self, method: Method) -> Refine {

@@ -43,6 +43,17 @@ pub enum Refine {
     Lm,
 }
 
+impl std::str::FromStr for Refine {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "none" => Ok(Refine::None),
+            "lm" => Ok(Refine::Lm),
+            _ => Err(format!("unknown refinement `{s}`, expected lm or none")),
+        }
+    }
+}
+
 /// The refinement's parameters (`estimator_params.lm` in a scenario).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
