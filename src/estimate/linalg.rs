@@ -118,23 +118,26 @@ pub(crate) fn solve_spd<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -
 
 /// Eigenvalues (ascending) and eigenvectors (columns) of a symmetric 4×4 matrix by
 /// cyclic Jacobi rotations.
-pub(crate) fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
+pub(crate) fn jacobi4(a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
     // in pairs of disjoint rotations, which the processor can overlap
-    const PAIRS: [(usize, usize); 6] = [(0, 1), (2, 3), (0, 2), (1, 3), (0, 3), (1, 2)];
-    let mut v = [
-        [1.0, 0.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-    ];
+    jacobi(a, &[(0, 1), (2, 3), (0, 2), (1, 3), (0, 3), (1, 2)])
+}
+
+/// Cyclic Jacobi on a symmetric N×N matrix, rotating the given pairs in each sweep
+/// (Golub & Van Loan §8.5.3).
+fn jacobi<const N: usize>(mut a: [[f64; N]; N], pairs: &[(usize, usize)]) -> ([f64; N], [[f64; N]; N]) {
+    let mut v = [[0.0; N]; N];
+    for i in 0..N {
+        v[i][i] = 1.0;
+    }
     let total: f64 = a.iter().flatten().map(|e| e * e).sum();
     for _ in 0..12 {
         let mut rotated = false;
-        for (p, q) in PAIRS {
+        for &(p, q) in pairs {
             let apq = a[p][q];
             let diff = a[q][q] - a[p][p];
-            // a rotation by less than 1e-18 rad, or an entry at rounding level: skip
-            if apq.abs() <= 1e-18 * diff.abs() || apq * apq <= 1e-34 * total {
+            // a rotation by less than 1e-16 rad, or an entry at rounding level: skip
+            if apq.abs() <= 1e-16 * diff.abs() || apq * apq <= 1e-32 * total {
                 continue;
             }
             rotated = true;
@@ -147,7 +150,7 @@ pub(crate) fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
             a[q][q] += t * apq;
             a[p][q] = 0.0;
             a[q][p] = 0.0;
-            for r in 0..4 {
+            for r in 0..N {
                 if r != p && r != q {
                     let (arp, arq) = (a[r][p], a[r][q]);
                     let (np, nq) = (c * arp - s * arq, s * arp + c * arq);
@@ -167,9 +170,9 @@ pub(crate) fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
             break;
         }
     }
-    // sort ascending (insertion sort of 4 values, moving the eigenvector columns along)
-    let mut values = [a[0][0], a[1][1], a[2][2], a[3][3]];
-    for i in 1..4 {
+    // sort ascending (insertion sort, moving the eigenvector columns along)
+    let mut values: [f64; N] = std::array::from_fn(|i| a[i][i]);
+    for i in 1..N {
         let mut j = i;
         while j > 0 && values[j - 1] > values[j] {
             values.swap(j - 1, j);
@@ -204,11 +207,55 @@ pub(crate) fn normal_least_squares<const R: usize, const C: usize>(
     solve_spd(ata, atb)
 }
 
-/// Least-squares solution of `A s = b` (R ≥ C) by Householder QR; `None` when `A` is
-/// (numerically) rank deficient.
+/// The solution of a square system `A s = b` (R = C) by Gaussian elimination with
+/// partial pivoting; `None` when a pivot is below 10⁻¹³ of the largest entry.
+fn solve_square<const R: usize, const C: usize>(rows: &[[f64; C]; R], rhs: &[f64; R]) -> Option<[f64; C]> {
+    let mut a = *rows;
+    let mut b = *rhs;
+    let scale = a.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    for k in 0..C {
+        let mut pivot = k;
+        for i in k + 1..R {
+            if a[i][k].abs() > a[pivot][k].abs() {
+                pivot = i;
+            }
+        }
+        if !(a[pivot][k].abs() > 1e-13 * scale) {
+            return None;
+        }
+        a.swap(k, pivot);
+        b.swap(k, pivot);
+        let inv = 1.0 / a[k][k];
+        for i in k + 1..R {
+            let f = a[i][k] * inv;
+            for j in k + 1..C {
+                a[i][j] -= f * a[k][j];
+            }
+            b[i] -= f * b[k];
+        }
+    }
+    let mut s = [0.0; C];
+    for j in (0..C).rev() {
+        let mut t = b[j];
+        for c in j + 1..C {
+            t -= a[j][c] * s[c];
+        }
+        s[j] = t / a[j][j];
+    }
+    s.iter().all(|x| x.is_finite()).then_some(s)
+}
+
+/// Least-squares solution of `A s = b` (R ≥ C) by Householder QR (by elimination when
+/// square); `None` when `A` is (numerically) rank deficient.
 pub(crate) fn least_squares<const R: usize, const C: usize>(rows: &[[f64; C]; R], rhs: &[f64; R]) -> Option<[f64; C]> {
     if R < C {
         return None;
+    }
+    if R == C {
+        return solve_square(rows, rhs);
     }
     let mut a = *rows;
     let mut b = *rhs;
@@ -299,7 +346,17 @@ pub(crate) fn nearest_rotation_of_any(b: &Matrix3<f64>) -> Option<Rotation3<f64>
     if !b.iter().all(|x| x.is_finite()) {
         return None;
     }
+    foam(b).or_else(|| davenport(b))
+}
+
+/// FOAM's closed form of [`nearest_rotation_of_any`]; `None` when the nearest rotation
+/// is not unique (the second and third singular values cancel: rank ≤ 1, or
+/// `σ2 = σ3` with `det B < 0`) or the input is not finite.
+pub(crate) fn foam(b: &Matrix3<f64>) -> Option<Rotation3<f64>> {
     let b2 = b.norm_squared();
+    if !(b2 > 0.0 && b2.is_finite()) {
+        return None;
+    }
     let det = b.determinant();
     let adj_t = Matrix3::from_columns(&[
         b.column(1).cross(&b.column(2)),
@@ -321,16 +378,18 @@ pub(crate) fn nearest_rotation_of_any(b: &Matrix3<f64>) -> Option<Rotation3<f64>
             break;
         }
     }
+    // = 2(σ1 + σ2)(σ1 ± σ3)(σ2 ± σ3)
     let denominator = lambda * (lambda * lambda - b2) - 2.0 * det;
-    if denominator.abs() > 1e-8 * b2 * b2.sqrt() && lambda.is_finite() {
-        let r = (b * (lambda * lambda + b2) + adj_t * (2.0 * lambda) - b * b.transpose() * b * 2.0) / denominator;
-        if (r.transpose() * r - Matrix3::identity()).norm() < 1e-6 && r.determinant() > 0.0 {
-            // one Newton–Schulz step R(3I − RᵀR)/2 squares the remaining error
-            let r = r * (Matrix3::identity() * 3.0 - r.transpose() * r) * 0.5;
-            return Some(Rotation3::from_matrix_unchecked(r));
-        }
+    if !(denominator.abs() > 1e-8 * b2 * b2.sqrt() && lambda.is_finite()) {
+        return None;
     }
-    davenport(b)
+    let r = (b * (lambda * lambda + b2) + adj_t * (2.0 * lambda) - b * b.transpose() * b * 2.0) / denominator;
+    if !((r.transpose() * r - Matrix3::identity()).norm() < 1e-6 && r.determinant() > 0.0) {
+        return None;
+    }
+    // one Newton–Schulz step R(3I − RᵀR)/2 squares the remaining error
+    let r = r * (Matrix3::identity() * 3.0 - r.transpose() * r) * 0.5;
+    Some(Rotation3::from_matrix_unchecked(r))
 }
 
 /// Davenport's q-method: the unit quaternion of the rotation maximising `tr(Rᵀ B)` is
@@ -494,6 +553,13 @@ mod tests {
         let x = least_squares(&rows, &rhs).unwrap();
         assert!((x[0] - s[0]).abs() < 1e-12 && (x[1] - s[1]).abs() < 1e-12);
         assert!(least_squares(&[[1.0, 2.0], [2.0, 4.0], [3.0, 6.0]], &rhs).is_none());
+        // square: elimination with pivoting (a zero leading entry), and singular
+        let square = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [4.0, -1.0, 3.0]];
+        let x = [0.3, -1.2, 2.5];
+        let b: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| square[i][j] * x[j]).sum());
+        let got = least_squares(&square, &b).unwrap();
+        assert!((0..3).all(|i| (got[i] - x[i]).abs() < 1e-12), "{got:?}");
+        assert!(least_squares(&[[1.0, 2.0], [2.0, 4.0]], &[1.0, 2.0]).is_none());
         let mut m = Matrix6::<f64>::identity() * 2.0;
         m[(0, 5)] = 0.5;
         m[(5, 0)] = 0.5;

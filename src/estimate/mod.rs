@@ -399,6 +399,9 @@ pub(crate) fn principal_frame(points: &[Point3<f64>]) -> Result<PrincipalFrame, 
         cov += d * d.transpose();
     }
     cov /= n;
+    // nalgebra's eigenvectors: for a target whose covariance has equal eigenvalues (the
+    // cube) the axes are arbitrary, and EPnP's control points, hence its estimates under
+    // noise, depend on this choice; keep it
     let eig = cov.symmetric_eigen();
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));

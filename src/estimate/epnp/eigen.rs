@@ -7,15 +7,16 @@
 //!
 //! # What it delivers, exactly
 //!
-//! The iteration stops when the smallest Ritz pair's residual `|A v − θ v|` is below
-//! 10⁻¹³ of the mean eigenvalue and the other wanted pairs' (3 of them, or 2 for a planar
-//! object's 9 × 9 matrix) below 10⁻³ of it. So the first eigenvector is as accurate as a
+//! The first convergence test comes after two iterations. The iteration stops when the
+//! smallest Ritz pair's residual `|A v − θ v|` is below 10⁻¹³ of the mean eigenvalue
+//! and the other wanted pairs' (3 of them, or 2 for a planar object's 9 × 9 matrix)
+//! below 10⁻³ of it. So the first eigenvector is as accurate as a
 //! full decomposition's, while v2…v4 are accurate only to about 10⁻³ (their residual
 //! bound over the gap to the neighbouring eigenvalues); the span of the first four is
 //! much more accurate than the vectors in it. EPnP's poses with these vectors differ
 //! from those with a full eigendecomposition (relative translation plus rotation, the
-//! cube at 1 px, 1000 trials) by a median of 1.4·10⁻⁶ and at most 1.7·10⁻⁴, and the
-//! sums of squared pose errors agree to 3·10⁻⁵ — close, not identical
+//! cube at 1 px, 1000 trials) by a median of 2·10⁻⁷ and at most 4·10⁻⁵, and the sums
+//! of squared pose errors agree to about 10⁻⁶ — close, not identical
 //! (`same_poses_as_with_a_full_eigendecomposition` in `epnp/mod.rs` measures it).
 //!
 //! When the wanted pairs have not converged after 24 iterations (nearly equal
@@ -26,7 +27,8 @@
 use crate::estimate::linalg::{cholesky, cholesky_solve, jacobi4};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Orthonormalise the 4 columns in place (classical Gram–Schmidt, done twice).
+/// Orthonormalise the 4 columns in place (classical Gram–Schmidt, repeated once for a
+/// column that lost more than half its length to the projections).
 /// Returns false when the columns are (numerically) dependent.
 fn orthonormalize<const D: usize>(x: &mut [[f64; 4]; D]) -> bool {
     let n0: f64 = x.iter().map(|row| row[0] * row[0]).sum();
@@ -64,11 +66,14 @@ fn orthonormalize<const D: usize>(x: &mut [[f64; 4]; D]) -> bool {
                 }
                 row[c] -= s;
             }
+            // Pythagoras: what is left after removing the projections
+            after = norm2 - removed;
             if pass == 0 {
                 before = norm2;
-            } else {
-                // Pythagoras: what is left after removing the projections
-                after = norm2 - removed;
+                // little was removed: one pass is enough ("twice is enough", Parlett)
+                if after >= 0.5 * norm2 {
+                    break;
+                }
             }
         }
         if !(after > 1e-28 * before) {
@@ -152,7 +157,15 @@ const MAX_ITERATIONS: usize = 24;
 /// only guards the third. If the wanted pairs have not converged after
 /// [`MAX_ITERATIONS`], the result is that of a full eigendecomposition.
 pub(crate) fn smallest_eigenvectors<const D: usize>(a: &[[f64; D]; D]) -> Option<([f64; 4], [[f64; 4]; D])> {
-    match subspace_iteration(a)? {
+    smallest_eigenvectors_within(a, MAX_ITERATIONS)
+}
+
+/// [`smallest_eigenvectors`] with a limit on the inverse iterations.
+fn smallest_eigenvectors_within<const D: usize>(
+    a: &[[f64; D]; D],
+    max_iterations: usize,
+) -> Option<([f64; 4], [[f64; 4]; D])> {
+    match subspace_iteration(a, max_iterations)? {
         Subspace::Converged { values, vectors, .. } => Some((values, vectors)),
         Subspace::NotConverged => {
             FALLBACKS.fetch_add(1, Ordering::Relaxed);
@@ -165,8 +178,8 @@ pub(crate) fn smallest_eigenvectors<const D: usize>(a: &[[f64; D]; D]) -> Option
 static FALLBACKS: AtomicUsize = AtomicUsize::new(0);
 
 /// How many EPnP calls in this process found the block iteration unconverged after 24
-/// iterations and used a full eigendecomposition instead (rare: measured once in 40 000
-/// random 5-point clouds at 1 px and never in 2000 views of the cube 0.3–3 m away).
+/// iterations and used a full eigendecomposition instead (rare: never in 20 000 random
+/// 4–8-point clouds at 1 px nor in 2000 views of the cube 0.3–3 m away).
 pub fn eigen_fallbacks() -> usize {
     FALLBACKS.load(Ordering::Relaxed)
 }
@@ -181,13 +194,13 @@ pub(super) enum Subspace<const D: usize> {
         #[allow(dead_code)]
         iterations: usize,
     },
-    /// They had not after [`MAX_ITERATIONS`].
+    /// They had not after the limit on the iterations.
     NotConverged,
 }
 
 /// Block inverse iteration on `A + σI`; `None` when `A` is not positive semi-definite
 /// with a positive trace, or the block collapses.
-pub(super) fn subspace_iteration<const D: usize>(a: &[[f64; D]; D]) -> Option<Subspace<D>> {
+pub(super) fn subspace_iteration<const D: usize>(a: &[[f64; D]; D], max_iterations: usize) -> Option<Subspace<D>> {
     let mean = (0..D).map(|i| a[i][i]).sum::<f64>() / D as f64;
     if !(mean > 0.0 && mean.is_finite()) {
         return None;
@@ -216,16 +229,18 @@ pub(super) fn subspace_iteration<const D: usize>(a: &[[f64; D]; D]) -> Option<Su
     // (iteration count, residuals) at the last two Rayleigh–Ritz steps
     let mut last: Option<(usize, [f64; 4])> = None;
     let mut before_last: Option<(usize, [f64; 4])> = None;
-    while iterations < MAX_ITERATIONS {
-        // Rayleigh–Ritz and the convergence test after the first and the second
-        // iteration, then after as many iterations as the observed rates of convergence
-        // predict are still needed (the orthonormalisation keeps the dominant direction
-        // in the first column, so the others lose no precision to it)
+    while iterations < max_iterations {
+        // Rayleigh–Ritz and the convergence test after two iterations (most calls have
+        // converged by then), after the third, then after as many iterations as the
+        // observed rates of convergence predict are still needed (the orthonormalisation
+        // keeps the dominant direction in the first column, so the others lose no
+        // precision to it)
         let batch = match (before_last, last) {
             (Some((i0, r0)), Some((i1, r1))) => predicted_iterations(&r0, &r1, i1 - i0, &tolerance),
+            (None, None) => 2,
             _ => 1,
         };
-        let batch = batch.clamp(1, MAX_ITERATIONS - iterations);
+        let batch = batch.clamp(1, max_iterations - iterations);
         for _ in 0..batch {
             factor.solve(&mut x);
             if !orthonormalize(&mut x) {
@@ -490,7 +505,8 @@ mod tests {
                 .map(|p| noise.apply(p, &mut rng))
                 .collect();
             let mtm = build_mtm::<12>(&k, &cube, &image);
-            let Some(Subspace::Converged { values, vectors, .. }) = subspace_iteration(&to_array(&mtm)) else {
+            let Some(Subspace::Converged { values, vectors, .. }) = subspace_iteration(&to_array(&mtm), MAX_ITERATIONS)
+            else {
                 panic!("trial {trial}: not converged");
             };
             let v = SMatrix::<f64, 12, 4>::from_fn(|r, c| vectors[r][c]);
@@ -557,7 +573,7 @@ mod tests {
                     .map(|p| noise.apply(p, &mut rng))
                     .collect();
                 let mtm = build_mtm::<9>(&k, object, &image);
-                match subspace_iteration(&to_array(&mtm)) {
+                match subspace_iteration(&to_array(&mtm), MAX_ITERATIONS) {
                     Some(Subspace::Converged { iterations, .. }) => counts.push(iterations),
                     Some(Subspace::NotConverged) => counts.push(MAX_ITERATIONS + 1),
                     None => panic!("no factorisation"),
@@ -578,38 +594,31 @@ mod tests {
         );
     }
 
-    /// When the block iteration does not converge (rare: once among these 40 000 random
-    /// 5-point clouds at 1 px), the result is the full decomposition's, and it is counted.
+    /// When the block iteration does not converge, the result is the full
+    /// decomposition's, and it is counted. Unconverged calls are too rare to meet in a
+    /// test (none in 20 000 random 4–8-point clouds, flat or not, at 1 px): the limit is
+    /// lowered to one iteration, which most views of the cube need more than.
     #[test]
     fn unconverged_iterations_fall_back_to_a_full_decomposition() {
         let k = Camera::default().intrinsics();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let noise = PixelNoise { sigma: 1.0 };
-        let mut found = 0;
-        let before = eigen_fallbacks();
-        for _ in 0..40_000 {
-            let object: Vec<Point3<f64>> = (0..5)
-                .map(|_| {
-                    Point3::new(
-                        rng.random_range(-0.1..0.1),
-                        rng.random_range(-0.1..0.1),
-                        rng.random_range(-0.1..0.1),
-                    )
-                })
-                .collect();
+        let cube = Target::cube(0.1).points3();
+        let (mut found, before) = (0, eigen_fallbacks());
+        for _ in 0..200 {
             let depth = rng.random_range(0.3..2.0);
             let truth = random_pose(&mut rng, depth, FRAC_PI_2);
-            let image: Vec<_> = project(&k, &truth, &object)
+            let image: Vec<_> = project(&k, &truth, &cube)
                 .into_iter()
                 .map(|p| noise.apply(p, &mut rng))
                 .collect();
-            let a = to_array(&build_mtm::<12>(&k, &object, &image));
-            if let Some(Subspace::NotConverged) = subspace_iteration(&a) {
+            let a = to_array(&build_mtm::<12>(&k, &cube, &image));
+            if let Some(Subspace::NotConverged) = subspace_iteration(&a, 1) {
                 found += 1;
-                assert_eq!(smallest_eigenvectors(&a), full_eigenpairs(&a));
+                assert_eq!(smallest_eigenvectors_within(&a, 1), full_eigenpairs(&a));
             }
         }
-        assert!(found >= 1, "no unconverged case among 40 000 clouds");
+        assert!(found > 10, "only {found} of 200 views need more than one iteration");
         assert!(eigen_fallbacks() >= before + found);
     }
 }

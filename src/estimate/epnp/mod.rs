@@ -44,8 +44,7 @@
 //! - The barycentric coordinates of the principal frame average to (1, 0, 0, 0), so the
 //!   absolute-orientation fit of all n points reduces exactly to a fit of the 3 centred
 //!   control points: each candidate pose costs O(1), only its reprojection error O(n).
-//!   The nearest rotation comes from Newton's iteration for the polar factor, or from
-//!   an SVD when the cross-covariance is (nearly) singular or a reflection.
+//!   The nearest rotation comes in closed form from FOAM (`linalg::foam`).
 //! - Gauss–Newton starts that land within 0.1 % of a solution already found are merged
 //!   with it.
 //!
@@ -65,7 +64,7 @@
 
 pub mod eigen;
 
-use super::linalg::{least_squares, normal_least_squares, polar_rotation, solve_spd};
+use super::linalg::{foam, least_squares, normal_least_squares, solve_spd};
 use super::{
     check_input, finish, principal_frame, squared_reprojection, EstimateError, PoseEstimate, PoseEstimator,
     PrincipalFrame, Refine,
@@ -308,7 +307,7 @@ fn solve<const NC: usize, const D: usize, const NB: usize, const NP: usize>(
     let mut n_done = 0;
     let mut best: Option<(f64, Pose)> = None;
     let mut any_degenerate = false;
-    for start in starts.iter().flatten() {
+    for start in starts.iter().rev().flatten() {
         let Some(mut beta) = refine_betas(&gram, &rho, *start, &done[..n_done]) else {
             continue;
         };
@@ -336,7 +335,7 @@ fn solve<const NC: usize, const D: usize, const NB: usize, const NP: usize>(
         for j in 1..NC {
             h += (cc[j] - cc[0]) * cw[j].transpose();
         }
-        let Some(rotation) = polar_rotation(&h) else {
+        let Some(rotation) = foam(&h) else {
             any_degenerate = true;
             continue;
         };
@@ -420,19 +419,24 @@ fn refine_betas<const NB: usize, const NP: usize>(
         }
         // within 0.1 % of a solution already found (either sign): Gauss–Newton
         // contracts there, so this start ends on it too
-        for o in known {
-            let (mut minus, mut plus, mut norm) = (0.0, 0.0, 0.0);
-            for kk in 0..NB {
-                minus += (beta[kk] - o[kk]) * (beta[kk] - o[kk]);
-                plus += (beta[kk] + o[kk]) * (beta[kk] + o[kk]);
-                norm += o[kk] * o[kk];
-            }
-            if minus.min(plus) <= 1e-6 * norm {
-                return None;
-            }
+        if near_known(&beta, known, 1e-6) {
+            return None;
         }
     }
     Some(beta)
+}
+
+/// True when `beta` is within `√fraction2` (relative) of a known solution or its negative.
+fn near_known<const NB: usize>(beta: &[f64; NB], known: &[[f64; NB]], fraction2: f64) -> bool {
+    known.iter().any(|o| {
+        let (mut minus, mut plus, mut norm) = (0.0, 0.0, 0.0);
+        for kk in 0..NB {
+            minus += (beta[kk] - o[kk]) * (beta[kk] - o[kk]);
+            plus += (beta[kk] + o[kk]) * (beta[kk] + o[kk]);
+            norm += o[kk] * o[kk];
+        }
+        minus.min(plus) <= fraction2 * norm
+    })
 }
 
 #[cfg(test)]
@@ -855,15 +859,15 @@ mod tests {
                 object.len(),
                 differences[trials - 1]
             );
-            // measured (relative translation + rotation): cube median 1.4e-6, 99th
-            // percentile 3.5e-5, max 1.7e-4; grid 5.5e-8, 2.4e-5, 5.8e-5; the sums of
-            // squared errors agree to 2.5e-5. Bounds: about 3× those.
+            // measured (relative translation + rotation): cube median 2.1e-7, 99th
+            // percentile 2.0e-5, max 4.3e-5; grid 4.7e-8, 1.3e-5, 2.7e-5; the sums of
+            // squared errors agree to 1.2e-6. Bounds: about 3× those.
             let max = differences[trials - 1];
             assert!(
-                median < 5e-6 && p99 < 1e-4 && max < 5e-4,
+                median < 1e-6 && p99 < 6e-5 && max < 1.5e-4,
                 "median {median:e}, 99th percentile {p99:e}, max {max:e}"
             );
-            assert!((fast / full - 1.0).abs() < 1e-4, "squared errors {fast} vs {full}");
+            assert!((fast / full - 1.0).abs() < 5e-6, "squared errors {fast} vs {full}");
         }
     }
 
