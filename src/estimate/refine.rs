@@ -298,6 +298,10 @@ impl PoseEstimator for Refined {
     fn reset(&mut self) {
         self.inner.reset();
     }
+
+    fn camera_motion(&mut self, camera_twist: &nalgebra::Vector6<f64>, dt: f64) {
+        self.inner.camera_motion(camera_twist, dt);
+    }
 }
 
 #[cfg(test)]
