@@ -421,7 +421,7 @@ fn davenport(b: &Matrix3<f64>) -> Option<Rotation3<f64>> {
 pub(crate) struct PivotedQr<const D: usize> {
     /// `|R_kk|`, non-increasing up to rounding.
     pub diag: [f64; D],
-    /// Householder vectors: `v_k` in entries `k..` of row `k`.
+    /// Householder vectors: `v_k` in row `k` (zero above entry `k`).
     reflectors: [[f64; D]; D],
     /// `2 / v_kᵀv_k` (0: no reflection at step k).
     betas: [f64; D],
@@ -430,48 +430,61 @@ pub(crate) struct PivotedQr<const D: usize> {
 impl<const D: usize> PivotedQr<D> {
     /// Factor `a`.
     pub fn new(a: &[[f64; D]; D]) -> Self {
-        let mut r = *a;
+        // work on the transpose, so that a column of A is a contiguous row; rows above
+        // the current step are left in place and masked out, so every loop runs over the
+        // whole (compile-time) length
+        let mut c = [[0.0; D]; D];
+        for i in 0..D {
+            for j in 0..D {
+                c[j][i] = a[i][j];
+            }
+        }
         let mut reflectors = [[0.0; D]; D];
         let mut betas = [0.0; D];
         let mut diag = [0.0; D];
+        let mut mask = [1.0; D];
         for k in 0..D {
-            // pivot: the remaining column of largest norm
+            // pivot: the remaining column of largest norm below row k
             let mut pivot = k;
             let mut largest = -1.0;
-            for j in k..D {
-                let norm2: f64 = (k..D).map(|i| r[i][j] * r[i][j]).sum();
-                if norm2 > largest {
-                    largest = norm2;
+            for (j, col) in c.iter().enumerate().skip(k) {
+                let mut n2 = 0.0;
+                for i in 0..D {
+                    n2 += mask[i] * col[i] * col[i];
+                }
+                if n2 > largest {
+                    largest = n2;
                     pivot = j;
                 }
             }
-            if pivot != k {
-                for row in r.iter_mut() {
-                    row.swap(k, pivot);
-                }
-            }
+            c.swap(k, pivot);
             let norm = largest.max(0.0).sqrt();
             diag[k] = norm;
+            let mut v = [0.0; D];
+            for i in 0..D {
+                v[i] = mask[i] * c[k][i];
+            }
+            mask[k] = 0.0;
             if !(norm > 0.0) {
                 continue;
             }
-            let alpha = -norm.copysign(r[k][k]);
-            let mut vtv = 0.0;
-            for i in k..D {
-                let vi = if i == k { r[k][k] - alpha } else { r[i][k] };
-                reflectors[k][i] = vi;
-                vtv += vi * vi;
-            }
+            let alpha = -norm.copysign(c[k][k]);
+            v[k] -= alpha;
+            let vtv: f64 = v.iter().map(|x| x * x).sum();
             if !(vtv > 0.0) {
                 continue;
             }
             let beta = 2.0 / vtv;
             betas[k] = beta;
-            for j in k + 1..D {
-                let dot: f64 = (k..D).map(|i| reflectors[k][i] * r[i][j]).sum();
+            reflectors[k] = v;
+            for col in c.iter_mut().skip(k + 1) {
+                let mut dot = 0.0;
+                for i in 0..D {
+                    dot += v[i] * col[i];
+                }
                 let f = beta * dot;
-                for i in k..D {
-                    r[i][j] -= f * reflectors[k][i];
+                for i in 0..D {
+                    col[i] -= f * v[i];
                 }
             }
         }
@@ -491,10 +504,14 @@ impl<const D: usize> PivotedQr<D> {
             if beta == 0.0 {
                 continue;
             }
-            let dot: f64 = (k..D).map(|i| self.reflectors[k][i] * x[i]).sum();
+            let v = &self.reflectors[k];
+            let mut dot = 0.0;
+            for i in 0..D {
+                dot += v[i] * x[i];
+            }
             let f = beta * dot;
-            for i in k..D {
-                x[i] -= f * self.reflectors[k][i];
+            for i in 0..D {
+                x[i] -= f * v[i];
             }
         }
         x
