@@ -121,9 +121,9 @@ impl Ransac {
 
 const MIN_POINTS: usize = 4;
 /// Rounds of local optimisation at most per new best hypothesis.
-const LO_ROUNDS: usize = 4;
+const LO_ROUNDS: usize = 2;
 /// Steps of each round's refinement.
-const LO_STEPS: usize = 5;
+const LO_STEPS: usize = 3;
 
 /// A scored hypothesis.
 #[derive(Debug, Clone, Copy)]

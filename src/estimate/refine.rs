@@ -117,15 +117,10 @@ pub fn normal_equations(
         let ju = [fx * iz, 0.0, -fx * x * iz, -fx * x * y, fx * (1.0 + x * x), -fx * y];
         let jv = [0.0, fy * iz, -fy * y * iz, -fy * (1.0 + y * y), fy * x * y, fy * x];
         for a in 0..6 {
-            for b in 0..=a {
+            for b in 0..6 {
                 jtj[a][b] += ju[a] * ju[b] + jv[a] * jv[b];
             }
             jtr[a] += ju[a] * ru + jv[a] * rv;
-        }
-    }
-    for a in 0..6 {
-        for b in a + 1..6 {
-            jtj[a][b] = jtj[b][a];
         }
     }
     Some((cost, jtj, jtr))

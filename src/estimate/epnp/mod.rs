@@ -381,6 +381,10 @@ fn refine_betas<const NB: usize, const NP: usize>(
     known: &[[f64; NB]],
 ) -> Option<[f64; NB]> {
     const MAX_ITERATIONS: usize = 8;
+    // a start within 0.1 % of a solution already found: it ends there
+    if near_known(&beta, known, 1e-6) {
+        return None;
+    }
     for _ in 0..MAX_ITERATIONS {
         // normal equations of the residuals ρ − βᵀGβ, Jacobian rows 2Gβ
         let mut jtj = [[0.0; NB]; NB];
