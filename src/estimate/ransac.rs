@@ -455,7 +455,7 @@ mod tests {
 
     /// The test: 40 points, 30 % outliers displaced 20–150 px, 1 px noise, 300
     /// trials. Against SQPnP + LM on the true inliers alone: RMS errors within 2× (measured
-    /// 1.005× / 1.002×: once the inliers are found the final fit is the same); every outlier
+    /// 1.007× / 1.003×: once the inliers are found the final fit is the same); every outlier
     /// rejected in most trials (measured: all 300) and few inliers lost (measured 5 of
     /// 8400). The bounds below are the measured values with a small margin.
     #[test]

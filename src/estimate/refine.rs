@@ -381,9 +381,9 @@ mod tests {
 
     /// The refinement reaches the optimum: from EPnP's pose on the noisy cube (fx ≠ fy,
     /// off-centre principal point), the gradient of F, by finite differences, is zero to
-    /// 1e-7 of its size at the true pose (measured over 40 trials: at most 1.7e-8), and F
+    /// 1e-7 of its size at the true pose (measured over 40 trials: at most 3.2e-8), and F
     /// is no higher than what Nelder–Mead reaches started from the truth, to rounding
-    /// (measured: at most 7e-13 px² above it, F being about 16 px²). A wrong Jacobian
+    /// (measured: at most 8e-13 px² above it, F being about 16 px²). A wrong Jacobian
     /// still lowers F, and fails both.
     #[test]
     fn refinement_reaches_the_optimum() {
