@@ -173,7 +173,7 @@ pub enum Method {
     /// EPnP.
     #[serde(rename = "epnp")]
     Epnp,
-    /// EPnP followed by Gauss–Newton refinement of the reprojection error.
+    /// EPnP followed by the Levenberg–Marquardt refinement of the reprojection error.
     #[serde(rename = "epnp-gn")]
     EpnpGn,
     /// The paper's 12-state extended Kalman filter.

@@ -622,7 +622,7 @@ mod tests {
 
     /// 1 px noise, cube 0.5 m away, 500 trials: the refinement is not worse on average.
     #[test]
-    fn gauss_newton_is_not_worse_under_noise() {
+    fn refinement_is_not_worse_under_noise() {
         let k = intrinsics();
         let cube = Target::cube(0.1).points3();
         let noise = PixelNoise { sigma: 1.0 };
@@ -664,7 +664,7 @@ mod tests {
                 e[3].sqrt() * 1e3
             );
         }
-        println!("{:.2} Gauss–Newton steps on average", iterations as f64 / trials as f64);
+        println!("{:.2} refinement steps on average", iterations as f64 / trials as f64);
         assert!(refined[0] <= plain[0] && refined[1] <= plain[1]);
         // and both are of the order of the Cramér–Rao bound (2.04 mm, 9.30 mrad)
         assert!(plain[0] < 3.0 * 2.04e-3 && plain[1] < 3.0 * 9.30e-3);
