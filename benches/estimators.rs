@@ -23,6 +23,9 @@ const CASES: usize = 256;
 
 type Case = (Vec<Point3<f64>>, Vec<Point2<f64>>);
 
+/// Three rays and their object points.
+type Triple = ([Vector3<f64>; 3], [Vector3<f64>; 3]);
+
 /// Noisy images of the cube at seeded random poses 0.35–0.9 m away.
 fn cube_cases(k: &Intrinsics) -> Vec<Case> {
     let cube = Target::cube(0.1).points3();
@@ -143,7 +146,7 @@ fn bench(c: &mut Criterion) {
     run(c, "outliers-40-30pc", Method::Ransac, &k, &outlier_cases(&k));
 
     // one minimal solve: three of the cube's corners, noisy rays
-    let minimal: Vec<([Vector3<f64>; 3], [Vector3<f64>; 3])> = cube
+    let minimal: Vec<Triple> = cube
         .iter()
         .enumerate()
         .map(|(j, (object, image))| {

@@ -12,7 +12,7 @@ use std::time::Duration;
 use vservo::app::run_scenario;
 use vservo::camera::{Observation, PixelNoise};
 use vservo::control::{ControlLaw, ServoInputs};
-use vservo::estimate::{Epnp, EpnpParams, PoseEstimator};
+use vservo::estimate::{Epnp, PoseEstimator};
 use vservo::geometry::Pose;
 use vservo::record::Sink;
 use vservo::robot::{MotionReport, RobotModel};
@@ -63,7 +63,7 @@ fn bench(c: &mut Criterion) {
     let scenario = paper_scenario();
     let setup = pbvs::setup(&scenario, scenario.pbvs.as_ref().unwrap(), "paper_pbvs_epnp.json").unwrap();
     let target = scenario.target().points3();
-    let mut epnp = Epnp::new(EpnpParams::default());
+    let mut epnp = Epnp::new();
     let mut rng = rng_from_seed(7);
     // fixed for a run: computed once, as the loop does
     let desired = setup.desired_camera_from_target();
