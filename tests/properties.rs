@@ -6,7 +6,7 @@
 //! kinematics (forward kinematics, Jacobian, controller angles) of the Catalyst-5T and
 //! of random DH arms.
 
-use nalgebra::{DMatrix, Isometry3, Matrix6, Matrix6xX, Point2, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Isometry3, Matrix6xX, Point2, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -128,48 +128,11 @@ proptest! {
     }
 }
 
-/// The Cramér–Rao lower bound of the pose for isotropic Gaussian pixel noise σ at a pose:
-/// the Fisher information `JᵀJ/σ²` of the 2n pixel coordinates in the parameters
-/// `(t, θ)` (`t` the translation of `camera_from_target`, `θ` a rotation `exp([θ]×)·R`),
-/// with `J` by central finite differences of the projection; the bounds on the RMS
-/// translation error and rotation angle are √tr of the two 3 × 3 blocks of its inverse.
-/// (A test-local helper: the product's `crlb.rs`, when it lands, can replace it.)
-fn crlb(k: &Intrinsics, pose: &Pose, object: &[Point3<f64>], sigma: f64) -> (f64, f64) {
-    let h = 1e-7;
-    let moved = |d: &[f64; 6]| {
-        let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5])) * pose.rotation;
-        Isometry3::from_parts(
-            Translation3::from(pose.translation.vector + Vector3::new(d[0], d[1], d[2])),
-            rotation,
-        )
-    };
-    let mut fisher = Matrix6::<f64>::zeros();
-    for p in object {
-        let columns: [[f64; 2]; 6] = std::array::from_fn(|i| {
-            let mut d = [0.0; 6];
-            d[i] = h;
-            let a = k.project(&(moved(&d) * p));
-            d[i] = -h;
-            let b = k.project(&(moved(&d) * p));
-            [(a.x - b.x) / (2.0 * h), (a.y - b.y) / (2.0 * h)]
-        });
-        for i in 0..6 {
-            for j in 0..6 {
-                fisher[(i, j)] += (columns[i][0] * columns[j][0] + columns[i][1] * columns[j][1]) / (sigma * sigma);
-            }
-        }
-    }
-    let cov = fisher.try_inverse().expect("the pose is observable");
-    (
-        (cov[(0, 0)] + cov[(1, 1)] + cov[(2, 2)]).sqrt(),
-        (cov[(3, 3)] + cov[(4, 4)] + cov[(5, 5)]).sqrt(),
-    )
-}
-
 /// SQPnP against the Cramér–Rao bound: 300 seeded trials, 1 px noise, the cube 0.5 m
 /// away at random orientations (the paper's camera). The RMS errors are within 1.15× /
-/// 1.05× the bound in translation / rotation (the bound's RMS over the same poses, about
-/// 2.04 mm / 9.30 mrad). The other methods' ratios are printed for the README.
+/// 1.05× the bound in translation / rotation (the bound from the projection Jacobian,
+/// `vservo::crlb::pose_bound`, its RMS over the same poses: about 2.04 mm / 9.30 mrad).
+/// The other methods' ratios are printed for the README.
 #[test]
 fn sqpnp_reaches_the_cramer_rao_bound() {
     let k = Camera::default().intrinsics();
@@ -207,7 +170,8 @@ fn sqpnp_reaches_the_cramer_rao_bound() {
             .iter()
             .map(|p| noise.apply(k.project(&(truth * p)), &mut rng))
             .collect();
-        let (bt, br) = crlb(&k, &truth, &cube, noise.sigma);
+        let b = vservo::crlb::pose_bound(&k, &truth, &cube, noise.sigma).unwrap();
+        let (bt, br) = (b.translation_rms_m, b.rotation_rms_rad);
         bound[0] += bt * bt;
         bound[1] += br * br;
         for ((name, est), acc) in methods.iter_mut().zip(errors.iter_mut()) {
