@@ -36,5 +36,6 @@ pub mod record;
 pub mod robot;
 pub mod scenario;
 pub mod sim;
+pub mod study;
 pub mod target;
 pub mod trace;
