@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 pub mod sweep;
+pub mod verdict;
 
 /// A failed command: bad input (exit code 2) or a failed run (exit code 1).
 #[derive(Debug, thiserror::Error)]

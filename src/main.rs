@@ -208,6 +208,31 @@ enum Command {
         #[command(flatten)]
         web: WebArgs,
     },
+    /// Test the paper's three claims (POSIT, the EKF's r and q, estimation in the PBVS loop)
+    /// and rewrite the generated tables of docs/verdict.md with what they measure.
+    #[command(
+        after_help = "Example:\n  vservo verdict            (about half a minute on 2 cores: rewrites docs/verdict.md, \
+        writes recordings/verdict/*.rrd and verdict.json)\n  \
+        vservo verdict --check --out-dir /tmp/verdict\n  \
+        (fails, exit code 1, when docs/verdict.md no longer says what the studies measure)"
+    )]
+    Verdict {
+        /// Where to write the recordings and verdict.json.
+        #[arg(long, value_name = "DIR", default_value = "recordings/verdict")]
+        out_dir: PathBuf,
+        /// Compare the document's tables with the regenerated ones instead of rewriting them.
+        #[arg(long)]
+        check: bool,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
+        /// The document whose generated tables are rewritten or checked.
+        #[arg(long, value_name = "FILE", default_value = "docs/verdict.md")]
+        doc: PathBuf,
+        /// Where the scenarios the studies start from are.
+        #[arg(long, value_name = "DIR", default_value = "scenarios")]
+        scenarios: PathBuf,
+    },
     /// Estimate a pose from your own 2-D–3-D correspondences; prints JSON.
     #[command(
         after_help = "Input: {\"camera\": {\"fx\": 600, \"fy\": 600, \"cx\": 640, \"cy\": 512}, \
@@ -525,6 +550,63 @@ fn execute(command: Command) -> Result<(), AppError> {
                 );
                 for p in [&out.trials_csv, &out.summary_json, &out.recording] {
                     println!("wrote {}", p.display());
+                }
+            }
+            Ok(())
+        }
+        Command::Verdict {
+            out_dir,
+            check,
+            quiet,
+            doc,
+            scenarios,
+        } => {
+            let options = app::verdict::VerdictOptions {
+                doc: doc.clone(),
+                scenarios,
+                out_dir,
+                check,
+                config: vservo::study::VerdictConfig::standard(),
+            };
+            let mut step = 0;
+            let out = app::verdict::run(&options, &mut |name| {
+                step += 1;
+                if !quiet {
+                    println!("[{step}/3] {name}");
+                }
+            })?;
+            if !quiet {
+                if let Some(words) = vservo::study::report::summary(&out.verdict) {
+                    for (claim, word) in words {
+                        println!("claim {claim}: {}", word.as_str());
+                    }
+                }
+                println!("the studies took {:.1} s", out.studies_s);
+                for p in out.recordings.iter().chain(std::iter::once(&out.json)) {
+                    println!("wrote {}", p.display());
+                }
+            }
+            if check {
+                if !out.differences.is_empty() {
+                    if !quiet {
+                        for d in out.differences.iter().take(10) {
+                            eprintln!("{d}");
+                        }
+                    }
+                    return Err(app::verdict::check_failure(&doc, &out.differences));
+                }
+                if !quiet {
+                    println!(
+                        "{} says what the studies measure (tolerance {})",
+                        doc.display(),
+                        vservo::study::report::CHECK_TOLERANCE
+                    );
+                }
+            } else if !quiet {
+                if out.rewritten {
+                    println!("rewrote the tables of {}", doc.display());
+                } else {
+                    println!("{} was up to date", doc.display());
                 }
             }
             Ok(())

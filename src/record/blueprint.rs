@@ -27,8 +27,8 @@ use rerun::blueprint::components::{
     PanelState, PlayState, QueryExpression, RootContainer, RowShare, TimelineName, ViewClass,
 };
 use rerun::external::re_sdk_types::blueprint::archetypes::{
-    ContainerBlueprint, EyeControls3D, PanelBlueprint, PlotLegend, TimePanelBlueprint, ViewBlueprint, ViewContents,
-    ViewportBlueprint, VisualBounds2D,
+    ContainerBlueprint, EyeControls3D, PanelBlueprint, PlotLegend, ScalarAxis, TimePanelBlueprint, ViewBlueprint,
+    ViewContents, ViewportBlueprint, VisualBounds2D,
 };
 use rerun::external::re_sdk_types::{AsComponents, SerializedComponentBatch};
 use rerun::log::LogMsg;
@@ -209,6 +209,14 @@ impl TimeSeriesView {
             .with_corner(corner)
             .with_visible(legend != Legend::Hidden);
         self.0.set_property("PlotLegend", &archetype);
+        self
+    }
+
+    /// Open on this range of the value axis (values outside it run off the plot; the
+    /// user can still zoom out).
+    pub fn with_y_range(mut self, min: f64, max: f64) -> Self {
+        let axis = ScalarAxis::new().with_range(rerun::components::Range1D(rerun::datatypes::Range1D([min, max])));
+        self.0.set_property("ScalarAxis", &axis);
         self
     }
 }

@@ -22,6 +22,7 @@ pub mod pbvs;
 pub mod pose_estimation;
 pub mod readback;
 pub mod sweep;
+pub mod verdict;
 pub mod view;
 
 use crate::estimate::Method;

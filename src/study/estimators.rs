@@ -351,8 +351,8 @@ fn path_study(
             for f in &frames {
                 if let Ok(b) = visible_pose_bound(&scenario.camera, &f.camera_from_target, &target, 1.0) {
                     if let Some(v) = component_variances(&b, &f.camera_from_target) {
-                        for i in 0..6 {
-                            out.bound[i] += v[i] * report_scale(i).powi(2);
+                        for (i, (sum, var)) in out.bound.iter_mut().zip(v).enumerate() {
+                            *sum += var * report_scale(i).powi(2);
                         }
                         out.bound_translation += b.translation_rms_m.powi(2) * 1e6;
                         out.bound_rotation += b.rotation_rms_rad.to_degrees().powi(2);

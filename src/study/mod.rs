@@ -210,9 +210,9 @@ impl ComponentSums {
     /// Add one error vector.
     pub fn add(&mut self, e: &[f64; 6]) {
         self.n += 1;
-        for i in 0..6 {
-            self.sum[i] += e[i];
-            self.sum_sq[i] += e[i] * e[i];
+        for ((sum, sum_sq), x) in self.sum.iter_mut().zip(&mut self.sum_sq).zip(e) {
+            *sum += x;
+            *sum_sq += x * x;
         }
     }
 
