@@ -7,7 +7,7 @@
 //! servoing (PBVS) loop, and streams every step to Rerun.
 //!
 //! The simulation core (`geometry`, `camera`, `target`, `estimate`, `robot`,
-//! `control`, `sim`, `scenario`) never touches Rerun; it produces plain per-step
+//! `control`, `sim`, `scenario`, `study`) never touches Rerun; it produces plain per-step
 //! state which [`record`] alone turns into Rerun calls. See `ARCHITECTURE.md`.
 //! Frame names follow one convention, written down in [`geometry`].
 //!
