@@ -32,7 +32,7 @@ fn the_standard_grids_cover_the_ranges_the_issue_asks() {
     assert!(covers(&c.estimators.off_axis_deg, 0.0, 25.0));
     assert_eq!(c.estimators.noise_px, vec![0.0, 1.0]);
     let names: Vec<&str> = study::estimators::SINGLE_FRAME.iter().map(|e| e.name).collect();
-    for name in ["posit", "posit-centroid", "epnp", "epnp-gn"] {
+    for name in ["posit", "posit-centroid", "epnp", "epnp-gn", "sqpnp"] {
         assert!(names.contains(&name), "{name} missing from {names:?}");
     }
     // claim 2: r 1…1e5 px², q 1e-4…1, by decades; 0.5, 1, 2 px; two speeds
@@ -49,7 +49,7 @@ fn the_standard_grids_cover_the_ranges_the_issue_asks() {
     // input, and the truth
     assert_eq!(c.servo.noise_px, vec![0.0, 0.5, 1.0, 2.0]);
     let loops: Vec<&str> = study::servo_response::VARIANTS.iter().map(|v| v.name).collect();
-    for name in ["truth", "posit", "posit-centroid", "epnp", "epnp-gn", "ekf", "ekf-u"] {
+    for name in ["truth", "posit", "posit-centroid", "epnp", "epnp-gn", "sqpnp", "ekf", "ekf-u"] {
         assert!(loops.contains(&name), "{name} missing from {loops:?}");
     }
     assert!(study::servo_response::VARIANTS

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// The single-frame estimators the EKF is compared with.
-pub const REFERENCES: [SingleFrame; 3] = [
+pub const REFERENCES: [SingleFrame; 4] = [
     SingleFrame {
         name: "posit",
         method: Method::Posit,
@@ -36,6 +36,11 @@ pub const REFERENCES: [SingleFrame; 3] = [
     SingleFrame {
         name: "epnp-gn",
         method: Method::EpnpGn,
+        first_iteration_only: false,
+    },
+    SingleFrame {
+        name: "sqpnp",
+        method: Method::Sqpnp,
         first_iteration_only: false,
     },
 ];

@@ -40,7 +40,7 @@ pub struct SingleFrame {
 }
 
 /// The estimators of claim 1, in table order.
-pub const SINGLE_FRAME: [SingleFrame; 6] = [
+pub const SINGLE_FRAME: [SingleFrame; 7] = [
     SingleFrame {
         name: "posit",
         method: Method::Posit,
@@ -69,6 +69,11 @@ pub const SINGLE_FRAME: [SingleFrame; 6] = [
     SingleFrame {
         name: "epnp-gn",
         method: Method::EpnpGn,
+        first_iteration_only: false,
+    },
+    SingleFrame {
+        name: "sqpnp",
+        method: Method::Sqpnp,
         first_iteration_only: false,
     },
 ];

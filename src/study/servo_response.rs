@@ -48,7 +48,7 @@ fn serialize_source<S: serde::Serializer>(s: &PoseSource, ser: S) -> Result<S::O
 }
 
 /// The loops of claim 3, in table order.
-pub const VARIANTS: [LoopVariant; 7] = [
+pub const VARIANTS: [LoopVariant; 8] = [
     LoopVariant {
         name: "truth",
         source: PoseSource::Truth,
@@ -72,6 +72,11 @@ pub const VARIANTS: [LoopVariant; 7] = [
     LoopVariant {
         name: "epnp-gn",
         source: PoseSource::Estimator(Method::EpnpGn),
+        control_input: false,
+    },
+    LoopVariant {
+        name: "sqpnp",
+        source: PoseSource::Estimator(Method::Sqpnp),
         control_input: false,
     },
     LoopVariant {
