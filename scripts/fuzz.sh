@@ -4,6 +4,8 @@
 #   scripts/fuzz.sh            # 60 s per target
 #   scripts/fuzz.sh 600        # 10 min per target
 #   scripts/fuzz.sh 30 estimators   # one target
+#   FUZZ_RUNS=10000000 scripts/fuzz.sh 7200   # stop each target after 10⁷ executions
+#                                             # (or 2 h, whichever comes first)
 #
 # Installs cargo-fuzz if missing. Works on a stable toolchain: libFuzzer's
 # instrumentation needs nightly-only flags, which RUSTC_BOOTSTRAP=1 unlocks (a nightly
@@ -48,8 +50,9 @@ for t in "${targets[@]}"; do
         cargo fuzz run -O -a "$t" regressions/"$t"/* -- -runs=1 >/dev/null 2>&1 ||
             { echo "$t: a regression input fails again"; status=1; }
     fi
-    echo "== $t: ${seconds} s"
-    if cargo fuzz run -O -a "$t" "corpus/$t" -- -max_total_time="$seconds" -print_final_stats=1 2>"$t.log"; then
+    echo "== $t: ${seconds} s${FUZZ_RUNS:+ or $FUZZ_RUNS executions}"
+    if cargo fuzz run -O -a "$t" "corpus/$t" -- -max_total_time="$seconds" ${FUZZ_RUNS:+-runs="$FUZZ_RUNS"} \
+        -print_final_stats=1 2>"$t.log"; then
         grep -E "stat::number_of_executed_units|stat::peak_rss_mb" "$t.log" || true
         echo "$t: no crash"
     else

@@ -17,6 +17,7 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+pub mod readme;
 pub mod sweep;
 pub mod verdict;
 
@@ -54,9 +55,14 @@ pub enum RunMetrics {
 impl RunMetrics {
     /// A plain-text table for the terminal.
     pub fn table(&self) -> String {
+        self.table_with(true)
+    }
+
+    /// The table, with or without its wall-clock timing column.
+    pub fn table_with(&self, timings: bool) -> String {
         match self {
-            RunMetrics::PoseEstimation(m) => m.table(),
-            RunMetrics::Pbvs(m) => m.table(),
+            RunMetrics::PoseEstimation(m) => m.table_with(timings),
+            RunMetrics::Pbvs(m) => m.table_with(timings),
         }
     }
 }
@@ -247,7 +253,8 @@ fn run_pbvs(
         scenario: scenario.name.clone(),
         runs: sinks.metrics.runs,
     };
-    record::log_metrics_markdown(&recording.rec, &metrics.table(), &metrics).map_err(|e| run_err(e.to_string()))?;
+    record::log_metrics_markdown(&recording.rec, &metrics.table_with(false), &metrics)
+        .map_err(|e| run_err(e.to_string()))?;
     let path = recording.finish_with_status().map_err(|e| run_err(e.to_string()))?;
     Ok((metrics, path))
 }
@@ -457,7 +464,7 @@ pub fn differences_table(metrics: &RunMetrics) -> String {
 }
 
 /// The paper's report: the scenario files, in order, and what each shows.
-pub const REPORT_SCENARIOS: [(&str, &str); 9] = [
+pub const REPORT_SCENARIOS: [(&str, &str); 10] = [
     (
         "paper_pose_estimation.json",
         "Figures 5–10: the pose along a camera path, truth against POSIT, the EKF and EPnP",
@@ -493,6 +500,10 @@ pub const REPORT_SCENARIOS: [(&str, &str); 9] = [
     (
         "ekf_control_input.json",
         "The EKF with the commanded camera motion as control input against the constant-velocity EKF and EPnP, with and without latency",
+    ),
+    (
+        "noise_outliers.json",
+        "The paper's path with 10 % outliers: RANSAC rejects them, the least-squares estimators are pulled by them",
     ),
 ];
 
@@ -579,6 +590,7 @@ pub fn report(
         unchanged: Vec::new(),
     };
     let n = REPORT_SCENARIOS.len() + REPORT_SWEEPS.len();
+    let mut pose_figures_drawn = false;
     for (i, (file, shows)) in REPORT_SCENARIOS.iter().enumerate() {
         progress(i, n, file);
         let path = scenario_dir.join(file);
@@ -589,7 +601,10 @@ pub fn report(
         if written.is_some_and(|(_, unchanged)| unchanged) {
             report.unchanged.push(recording.clone());
         }
-        if scenario.pose_estimation.is_some() {
+        // Figures 5–10 are the first pose-estimation run's (the paper's path without
+        // outliers); later ones are in the report for their metrics
+        if scenario.pose_estimation.is_some() && !pose_figures_drawn {
+            pose_figures_drawn = true;
             report.figures.extend(record::pose_estimation::figure_entries(
                 &scenario.estimators,
                 &recording,

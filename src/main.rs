@@ -150,7 +150,7 @@ enum Command {
     },
     /// Run the paper's scenarios (Figures 5–16) and write their recordings and report.json.
     #[command(
-        after_help = "Example:\n  vservo report            (writes recordings/*.rrd and recordings/report.json)\n  vservo report --out-dir /tmp/report"
+        after_help = "Example:\n  vservo report            (writes recordings/*.rrd and recordings/report.json)\n  vservo report --out-dir /tmp/report\n  vservo report --readme README.md   (also rewrites the README's tables of results)"
     )]
     Report {
         /// Where to write the recordings and report.json.
@@ -168,6 +168,10 @@ enum Command {
         /// Fail when the metrics differ from this committed report.json.
         #[arg(long, value_name = "REPORT_JSON")]
         compare: Option<PathBuf>,
+        /// Rewrite the tables of measured results in this README (between its
+        /// `<!-- generated:… -->` markers) from the report.
+        #[arg(long, value_name = "README_MD")]
+        readme: Option<PathBuf>,
     },
     /// Repeat the closed loop (or the estimators alone) over a grid of estimators, laws,
     /// pixel noise, outliers and random starts; write trials.csv, summary.json and a
@@ -434,6 +438,7 @@ fn execute(command: Command) -> Result<(), AppError> {
             quiet,
             verify,
             compare,
+            readme,
         } => {
             let committed = match &compare {
                 Some(p) => {
@@ -502,6 +507,19 @@ fn execute(command: Command) -> Result<(), AppError> {
                         p.display(),
                         app::METRICS_TOLERANCE
                     );
+                }
+            }
+            if let Some(p) = &readme {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| AppError::Input(format!("{}: cannot read: {e}", p.display())))?;
+                let value = serde_json::to_value(&report).map_err(|e| AppError::Run(e.to_string()))?;
+                let new = app::readme::rewrite(&text, &value)
+                    .map_err(|e| AppError::Input(format!("{}: {e}", p.display())))?;
+                let changed = new != text;
+                app::write_if_changed(p, new.as_bytes())?;
+                if !quiet {
+                    let what = if changed { "rewrote" } else { "unchanged:" };
+                    println!("{what} the tables of measured results in {}", p.display());
                 }
             }
             Ok(())

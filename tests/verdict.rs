@@ -49,7 +49,16 @@ fn the_standard_grids_cover_the_ranges_the_issue_asks() {
     // input, and the truth
     assert_eq!(c.servo.noise_px, vec![0.0, 0.5, 1.0, 2.0]);
     let loops: Vec<&str> = study::servo_response::VARIANTS.iter().map(|v| v.name).collect();
-    for name in ["truth", "posit", "posit-centroid", "epnp", "epnp-gn", "sqpnp", "ekf", "ekf-u"] {
+    for name in [
+        "truth",
+        "posit",
+        "posit-centroid",
+        "epnp",
+        "epnp-gn",
+        "sqpnp",
+        "ekf",
+        "ekf-u",
+    ] {
         assert!(loops.contains(&name), "{name} missing from {loops:?}");
     }
     assert!(study::servo_response::VARIANTS

@@ -477,9 +477,10 @@ pub fn log_scenario(rec: &RecordingStream, scenario: &crate::scenario::Scenario)
     )
 }
 
-/// Log a run's summary at `meta/metrics`: its table and its JSON, without the
-/// wall-clock timings (columns and fields in µs), which change from run to run and
-/// are not results (the terminal and `vservo report`'s `timings.json` have them).
+/// Log a run's summary at `meta/metrics`: its table (given without its timing column,
+/// `table_with(false)`) and its JSON without the wall-clock timings (fields in µs), which
+/// change from run to run and are not results (the terminal and `vservo report`'s
+/// `timings.json` have them).
 pub fn log_metrics_markdown(
     rec: &RecordingStream,
     table: &str,
@@ -491,10 +492,7 @@ pub fn log_metrics_markdown(
     log_markdown(
         rec,
         "meta/metrics",
-        &format!(
-            "# Metrics\n\n```\n{}```\n\n```json\n{json}\n```\n",
-            without_timing_columns(table)
-        ),
+        &format!("# Metrics\n\n```\n{}```\n\n```json\n{json}\n```\n", table),
     )
 }
 
@@ -510,73 +508,12 @@ pub fn strip_timings(value: &mut serde_json::Value) {
     }
 }
 
-/// A fixed-width table without its timing columns: every column whose header holds
-/// `µs` (a header cell and its values share the same character range).
-pub fn without_timing_columns(table: &str) -> String {
-    let lines: Vec<Vec<char>> = table.lines().map(|l| l.chars().collect()).collect();
-    let Some(header) = lines.iter().position(|l| l.iter().collect::<String>().contains("µs")) else {
-        return table.to_string();
-    };
-    // the header's cells: maximal runs of non-blank text, words joined by one space
-    let h = &lines[header];
-    let mut cells: Vec<(usize, usize)> = Vec::new();
-    let mut i = 0;
-    while i < h.len() {
-        if h[i] == ' ' {
-            i += 1;
-            continue;
-        }
-        let start = i;
-        while i < h.len() && !(h[i] == ' ' && h.get(i + 1).is_none_or(|c| *c == ' ')) {
-            i += 1;
-        }
-        cells.push((start, i));
-    }
-    // each timing column spans from the end of the cell before it to its own end
-    let mut cut: Vec<(usize, usize)> = Vec::new();
-    for (k, &(start, end)) in cells.iter().enumerate() {
-        if h[start..end].iter().collect::<String>().contains("µs") {
-            let from = if k == 0 { 0 } else { cells[k - 1].1 };
-            cut.push((from, end));
-        }
-    }
-    let mut out = String::new();
-    for (n, line) in lines.iter().enumerate() {
-        let keep: String = if n < header {
-            line.iter().collect()
-        } else {
-            line.iter()
-                .enumerate()
-                .filter(|(i, _)| !cut.iter().any(|(a, b)| (*a..*b).contains(i)))
-                .map(|(_, c)| *c)
-                .collect()
-        };
-        out.push_str(keep.trim_end());
-        out.push('\n');
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn timing_columns_and_fields_are_removed_and_nothing_else() {
-        let table = "run — PBVS\n\
-                     run        steps   time s   step µs  min feat\n\
-                     epnp          51     2.04      7.35         8\n\
-                     posit         71     2.84     11.20         8\n";
-        let out = without_timing_columns(table);
-        assert_eq!(
-            out,
-            "run — PBVS\n\
-             run        steps   time s  min feat\n\
-             epnp          51     2.04         8\n\
-             posit         71     2.84         8\n"
-        );
-        // a table without timings is unchanged
-        assert_eq!(without_timing_columns("a  b\n1  2\n"), "a  b\n1  2\n");
+    fn timing_fields_are_removed_and_nothing_else() {
         let mut v = serde_json::json!({"runs": [{"steps": 51, "median_step_time_us": 7.3}], "median_time_us": 1});
         strip_timings(&mut v);
         assert_eq!(v, serde_json::json!({"runs": [{"steps": 51}]}));

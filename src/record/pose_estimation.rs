@@ -286,5 +286,5 @@ pub fn log_metrics(
     rec: &RecordingStream,
     metrics: &crate::sim::metrics::PoseEstimationMetrics,
 ) -> Result<(), RecordError> {
-    super::log_metrics_markdown(rec, &metrics.table(), metrics)
+    super::log_metrics_markdown(rec, &metrics.table_with(false), metrics)
 }

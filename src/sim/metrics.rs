@@ -149,22 +149,38 @@ pub struct PoseEstimationMetrics {
 impl PoseEstimationMetrics {
     /// A plain-text table, one row per estimator (RMS / max error, failures, time).
     pub fn table(&self) -> String {
+        self.table_with(true)
+    }
+
+    /// The table, with or without the wall-clock timing column (a recording holds it
+    /// without: timings change from run to run, results do not).
+    pub fn table_with(&self, timings: bool) -> String {
         let mut out = String::new();
         out.push_str(&format!(
             "{} — {} frames; RMS (max) error per component\n",
             self.scenario, self.steps
         ));
         out.push_str(&format!(
-            "{:<15} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15} {:>6} {:>9}\n",
-            "estimator", "X mm", "Y mm", "Z mm", "roll deg", "pitch deg", "yaw deg", "fails", "time µs"
+            "{:<15} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15} {:>6}",
+            "estimator", "X mm", "Y mm", "Z mm", "roll deg", "pitch deg", "yaw deg", "fails"
         ));
+        out.push_str(&if timings {
+            format!(" {:>9}\n", "time µs")
+        } else {
+            "\n".into()
+        });
         for (name, m) in &self.estimators {
             out.push_str(&format!("{name:<15}"));
             let (rms, max) = (m.rms_error.to_array(), m.max_error.to_array());
             for i in 0..6 {
                 out.push_str(&format!(" {:>15}", format!("{:.3} ({:.3})", rms[i], max[i])));
             }
-            out.push_str(&format!(" {:>6} {:>9.2}\n", m.failures, m.median_time_us));
+            out.push_str(&format!(" {:>6}", m.failures));
+            out.push_str(&if timings {
+                format!(" {:>9.2}\n", m.median_time_us)
+            } else {
+                "\n".into()
+            });
         }
         out
     }
@@ -265,23 +281,24 @@ impl PbvsMetrics {
     /// A plain-text table, one row per run: how it stopped, the true error at the stop
     /// (flange), the desired-pose bias, the estimation error, the fewest features seen.
     pub fn table(&self) -> String {
+        self.table_with(true)
+    }
+
+    /// The table, with or without the wall-clock timing column.
+    pub fn table_with(&self, timings: bool) -> String {
         let mut out = format!("{} — closed-loop PBVS\n", self.scenario);
         out.push_str(&format!(
-            "{:<10} {:<30} {:>6} {:>8} {:>14} {:>14} {:>16} {:>16} {:>8} {:>9}\n",
-            "run",
-            "stop",
-            "steps",
-            "time s",
-            "flange mm",
-            "flange deg",
-            "desired bias",
-            "est. RMS mm/deg",
-            "min feat",
-            "step µs"
+            "{:<10} {:<30} {:>6} {:>8} {:>14} {:>14} {:>16} {:>16} {:>8}",
+            "run", "stop", "steps", "time s", "flange mm", "flange deg", "desired bias", "est. RMS mm/deg", "min feat",
         ));
+        out.push_str(&if timings {
+            format!(" {:>9}\n", "step µs")
+        } else {
+            "\n".into()
+        });
         for r in &self.runs {
             out.push_str(&format!(
-                "{:<10} {:<30} {:>6} {:>8.2} {:>14.4} {:>14.4} {:>16} {:>16} {:>8} {:>9.2}\n",
+                "{:<10} {:<30} {:>6} {:>8.2} {:>14.4} {:>14.4} {:>16} {:>16} {:>8}",
                 r.run,
                 r.stop,
                 r.steps,
@@ -291,8 +308,12 @@ impl PbvsMetrics {
                 format!("{:.2}/{:.3}", r.desired_pose_bias_mm, r.desired_pose_bias_deg),
                 format!("{:.2}/{:.3}", r.rms_estimation_error_mm, r.rms_estimation_error_deg),
                 r.min_visible_features,
-                r.median_step_time_us
             ));
+            out.push_str(&if timings {
+                format!(" {:>9.2}\n", r.median_step_time_us)
+            } else {
+                "\n".into()
+            });
         }
         out
     }
@@ -489,5 +510,27 @@ mod tests {
         assert_eq!(m.estimates, 3);
         assert_eq!(m.mean_reprojection_px, 3.0);
         assert_eq!(ErrorAccumulator::default().finish().mean_reprojection_px, 0.0);
+    }
+
+    /// The table a recording holds does not depend on the wall-clock timings, however wide
+    /// the errors' cells (a row wider than its header once broke a column cut by position).
+    #[test]
+    fn the_table_without_timings_does_not_depend_on_them() {
+        let mut acc = ErrorAccumulator::default();
+        let off = Pose::from_parts(
+            nalgebra::Translation3::new(0.123456, 1.234567, 12.345678),
+            nalgebra::UnitQuaternion::from_euler_angles(2.5, 0.1, -2.9),
+        );
+        acc.add(&off, &Pose::identity(), Some(1.0), 1500);
+        let mut m = PoseEstimationMetrics {
+            scenario: "s".into(),
+            steps: 1,
+            estimators: BTreeMap::from([("wide".to_string(), acc.finish())]),
+        };
+        let before = m.table_with(false);
+        assert!(!before.contains("µs") && m.table().contains("time µs"), "{before}");
+        m.estimators.get_mut("wide").unwrap().median_time_us = 123456.78;
+        assert_eq!(m.table_with(false), before);
+        assert_ne!(m.table_with(true), before);
     }
 }

@@ -1,0 +1,371 @@
+//! The README's tables of measured results, written from the report (`report.json`), so
+//! that they cannot drift from what the code measures.
+//!
+//! `vservo report --readme README.md` rewrites the blocks between
+//! `<!-- generated:NAME -->` markers ([`crate::doc_tables`]); `tests/readme.rs` checks the
+//! committed README against the committed `recordings/report.json`, and CI checks that
+//! `report.json` is what the code produces (`vservo report --compare`). The chain is: code
+//! → `report.json` → README.
+//!
+//! The tables are built from the report as JSON (the value `report.json` holds), so the
+//! test needs no simulation.
+
+use crate::doc_tables::{self, BlockDifference};
+use serde_json::Value;
+
+/// The relative tolerance within which the README's numbers must match the report's
+/// (or one unit of the last printed digit, see [`doc_tables::lines_agree`]).
+pub const README_TOLERANCE: f64 = 1e-6;
+
+/// The README's generated blocks, in document order.
+pub const BLOCKS: [&str; 5] = [
+    "readme-pose-estimation",
+    "readme-pbvs",
+    "readme-servo-laws",
+    "readme-ekf-control-input",
+    "readme-outliers",
+];
+
+/// Why the tables could not be built: the report lacks a run or a field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("report.json: {0}")]
+pub struct ReadmeError(pub String);
+
+fn missing(what: impl std::fmt::Display) -> ReadmeError {
+    ReadmeError(format!("missing {what}"))
+}
+
+/// The display name of an estimator or a run.
+fn display(name: &str) -> &str {
+    match name {
+        "truth" => "truth",
+        "posit" => "POSIT",
+        "posit-centroid" => "posit-centroid",
+        "epnp" => "EPnP",
+        "epnp-gn" => "EPnP+GN",
+        "ekf" => "EKF",
+        "sqpnp" => "SQPnP",
+        "ippe" => "IPPE",
+        "ransac" => "RANSAC",
+        "paper" => "paper",
+        "cdMc" => "c\\*Mc",
+        "ibvs" => "IBVS (current)",
+        "ibvs-mean" => "IBVS (mean)",
+        "2.5d" => "2½-D",
+        "ekf-u" => "EKF with the control input",
+        "epnp-lag5" => "EPnP, 5 frames latency",
+        "ekf-lag5" => "EKF, constant velocity, 5 frames",
+        "ekf-u-lag5" => "EKF with the control input, 5 frames",
+        other => other,
+    }
+}
+
+/// A value with three significant figures for errors from 1 to 100, two decimals below.
+fn sig3(v: f64) -> String {
+    if v.abs() >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+fn run<'a>(report: &'a Value, scenario: &str) -> Result<&'a Value, ReadmeError> {
+    report["runs"]
+        .as_array()
+        .and_then(|runs| runs.iter().find(|r| r["scenario"] == format!("scenarios/{scenario}")))
+        .map(|r| &r["metrics"])
+        .ok_or_else(|| missing(format!("the run of scenarios/{scenario}")))
+}
+
+fn number(v: &Value, field: &str, context: &str) -> Result<f64, ReadmeError> {
+    v[field]
+        .as_f64()
+        .ok_or_else(|| missing(format!("{context}: `{field}`")))
+}
+
+const COMPONENTS: [&str; 6] = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", "yaw_deg"];
+
+/// A table of RMS errors per component, one row per estimator, the smallest printed
+/// value of each column in bold.
+fn rms_table(report: &Value, scenario: &str, order: &[(&str, &str)], header: &str) -> Result<String, ReadmeError> {
+    let estimators = &run(report, scenario)?["estimators"];
+    let mut rows: Vec<(String, Vec<String>)> = Vec::new();
+    for (name, label) in order {
+        let e = &estimators[*name];
+        if e.is_null() {
+            return Err(missing(format!("{scenario}: estimator `{name}`")));
+        }
+        let cells = COMPONENTS
+            .iter()
+            .map(|c| number(&e["rms_error"], c, &format!("{scenario}: {name}.rms_error")).map(sig3))
+            .collect::<Result<Vec<_>, _>>()?;
+        rows.push((label.to_string(), cells));
+    }
+    let best: Vec<f64> = (0..COMPONENTS.len())
+        .map(|j| {
+            rows.iter()
+                .filter_map(|(_, c)| c[j].parse::<f64>().ok())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    let mut out = format!("{header}\n|---|---|---|---|---|---|---|\n");
+    for (label, cells) in &rows {
+        out.push_str(&format!("| {label} |"));
+        for (j, c) in cells.iter().enumerate() {
+            if c.parse::<f64>().ok() == Some(best[j]) {
+                out.push_str(&format!(" **{c}** |"));
+            } else {
+                out.push_str(&format!(" {c} |"));
+            }
+        }
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+fn pose_estimation(report: &Value) -> Result<String, ReadmeError> {
+    rms_table(
+        report,
+        "paper_pose_estimation.json",
+        &[
+            ("posit", "POSIT"),
+            ("posit-centroid", "posit-centroid"),
+            ("ekf", "EKF (r = 1000, q = 0.01)"),
+            ("epnp", "EPnP"),
+            ("epnp-gn", "EPnP+GN"),
+            ("sqpnp", "SQPnP"),
+            ("ransac", "RANSAC (no outliers here)"),
+        ],
+        "| estimator | X mm | Y mm | Z mm | roll ° | pitch ° | yaw ° |",
+    )
+}
+
+fn outliers(report: &Value) -> Result<String, ReadmeError> {
+    rms_table(
+        report,
+        "noise_outliers.json",
+        &[
+            ("ransac", "RANSAC"),
+            ("ekf", "EKF"),
+            ("epnp-gn", "EPnP+GN"),
+            ("sqpnp", "SQPnP"),
+            ("posit", "POSIT"),
+            ("epnp", "EPnP"),
+        ],
+        "| estimator | X | Y | Z | roll | pitch | yaw |",
+    )
+}
+
+fn pbvs_runs<'a>(report: &'a Value, scenario: &str) -> Result<&'a Vec<Value>, ReadmeError> {
+    run(report, scenario)?["runs"]
+        .as_array()
+        .ok_or_else(|| missing(format!("{scenario}: `runs`")))
+}
+
+/// `a / b / c`, or `a` when every value prints the same.
+fn joined(values: &[String]) -> String {
+    if values.windows(2).all(|w| w[0] == w[1]) {
+        values.first().cloned().unwrap_or_default()
+    } else {
+        values.join(" / ")
+    }
+}
+
+/// The steps of a run, with its stop reason when it did not converge.
+fn steps(r: &Value, context: &str) -> Result<String, ReadmeError> {
+    let n = number(r, "steps", context)?;
+    match r["stop"].as_str() {
+        Some("converged") => Ok(format!("{n}")),
+        Some(stop) => Ok(format!("{n} ({stop})")),
+        None => Err(missing(format!("{context}: `stop`"))),
+    }
+}
+
+fn pbvs(report: &Value) -> Result<String, ReadmeError> {
+    let recordings = [
+        ("paper_pbvs_posit_epnp.json", "(Figs. 11–16, 0.5 px)"),
+        ("paper_pbvs_posit.json", "(Figs. 11–16, 0.5 px)"),
+        ("paper_pbvs_epnp.json", "(Figs. 11–16, 0.5 px)"),
+        ("paper_pbvs_ekf.json", "(future work, 0.5 px)"),
+        ("compare_pbvs_estimators.json", "(1 px)"),
+    ];
+    let mut out = String::from(
+        "| recording | run | steps to converge | true flange error at the stop | desired-pose bias | RMS estimation error |\n|---|---|---|---|---|---|\n",
+    );
+    for (scenario, what) in recordings {
+        let runs = pbvs_runs(report, scenario)?;
+        let col = |field: &str, f: fn(f64) -> String| -> Result<String, ReadmeError> {
+            let v = runs
+                .iter()
+                .map(|r| number(r, field, scenario).map(f))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(joined(&v))
+        };
+        let mm_deg = |a: &str, b: &str| -> Result<String, ReadmeError> {
+            Ok(format!(
+                "{} mm, {}°",
+                col(a, |v| format!("{v:.2}"))?,
+                col(b, |v| format!("{v:.2}"))?
+            ))
+        };
+        let names: Vec<String> = runs
+            .iter()
+            .map(|r| r["run"].as_str().map(|s| display(s).to_string()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| missing(format!("{scenario}: `run`")))?;
+        let steps = runs.iter().map(|r| steps(r, scenario)).collect::<Result<Vec<_>, _>>()?;
+        out.push_str(&format!(
+            "| `{}.rrd` {what} | {} | {} | {} | {} | {} |\n",
+            scenario.trim_end_matches(".json"),
+            names.join(" / "),
+            steps.join(" / "),
+            mm_deg("final_flange_error_mm", "final_flange_error_deg")?,
+            mm_deg("desired_pose_bias_mm", "desired_pose_bias_deg")?,
+            mm_deg("rms_estimation_error_mm", "rms_estimation_error_deg")?,
+        ));
+    }
+    Ok(out)
+}
+
+fn servo_laws(report: &Value) -> Result<String, ReadmeError> {
+    let mut out = String::from(
+        "| start | run | steps | camera's largest retreat | features' excursion towards the border | closest to the border | true error at the stop |\n|---|---|---|---|---|---|---|\n",
+    );
+    // the columns' values without their units: steps, retreat (mm), excursion (px),
+    // border margin (px), true error (mm, °)
+    let fields = |r: &Value, scenario: &str| -> Result<[String; 6], ReadmeError> {
+        Ok([
+            steps(r, scenario)?,
+            format!("{:.1}", number(r, "max_retreat_mm", scenario)?),
+            format!("{:.0}", number(r, "feature_excursion_px", scenario)?),
+            format!("{:.0}", number(r, "min_border_margin_px", scenario)?),
+            format!("{:.2}", number(r, "final_flange_error_mm", scenario)?),
+            format!("{:.2}", number(r, "final_flange_error_deg", scenario)?),
+        ])
+    };
+    let cells = |f: &[String; 6]| {
+        [
+            f[0].clone(),
+            format!("{} mm", f[1]),
+            format!("{} px", f[2]),
+            format!("{} px", f[3]),
+            format!("{} mm / {}°", f[4], f[5]),
+        ]
+    };
+    // from the paper's start: one row, the laws' values side by side
+    let scenario = "compare_servo_laws.json";
+    let runs = pbvs_runs(report, scenario)?;
+    let per_run = runs
+        .iter()
+        .map(|r| fields(r, scenario))
+        .collect::<Result<Vec<_>, _>>()?;
+    let column = |j: usize| joined(&per_run.iter().map(|f| f[j].clone()).collect::<Vec<_>>());
+    let names: Vec<&str> = runs.iter().map(|r| display(r["run"].as_str().unwrap_or("?"))).collect();
+    out.push_str(&format!(
+        "| paper's start | {} | {} | {} mm | {} px | {} px | {} mm, {}° |\n",
+        names.join(" / "),
+        column(0),
+        column(1),
+        column(2),
+        column(3),
+        column(4),
+        column(5)
+    ));
+    // turned about the optical axis: one row per law, the largest retreat and the smallest
+    // excursion in bold
+    let scenario = "compare_servo_laws_optical_axis.json";
+    let runs = pbvs_runs(report, scenario)?;
+    let retreat = |r: &Value| number(r, "max_retreat_mm", scenario);
+    let excursion = |r: &Value| number(r, "feature_excursion_px", scenario);
+    let most_retreat = runs.iter().filter_map(|r| retreat(r).ok()).fold(f64::MIN, f64::max);
+    let least_excursion = runs.iter().filter_map(|r| excursion(r).ok()).fold(f64::MAX, f64::min);
+    for (i, r) in runs.iter().enumerate() {
+        let mut c = cells(&fields(r, scenario)?);
+        if retreat(r)? == most_retreat {
+            c[1] = format!("**{}**", c[1]);
+        }
+        if excursion(r)? == least_excursion {
+            c[2] = format!("**{}**", c[2]);
+        }
+        let start = if i == 0 {
+            "turned 150° about the optical axis"
+        } else {
+            ""
+        };
+        out.push_str(&format!(
+            "| {start} | {} | {} |\n",
+            display(r["run"].as_str().unwrap_or("?")),
+            c.join(" | ")
+        ));
+    }
+    Ok(out)
+}
+
+fn ekf_control_input(report: &Value) -> Result<String, ReadmeError> {
+    let scenario = "ekf_control_input.json";
+    let mut out = String::from("| run | steps | RMS estimation error | true error at the stop |\n|---|---|---|---|\n");
+    for r in pbvs_runs(report, scenario)? {
+        let name = match r["run"].as_str() {
+            Some("ekf") => "EKF, constant velocity (the paper's)",
+            Some(other) => display(other),
+            None => return Err(missing(format!("{scenario}: `run`"))),
+        };
+        out.push_str(&format!(
+            "| {name} | {} | {:.2} mm / {:.3}° | {:.2} mm / {:.2}° |\n",
+            steps(r, scenario)?,
+            number(r, "rms_estimation_error_mm", scenario)?,
+            number(r, "rms_estimation_error_deg", scenario)?,
+            number(r, "final_flange_error_mm", scenario)?,
+            number(r, "final_flange_error_deg", scenario)?,
+        ));
+    }
+    Ok(out)
+}
+
+/// Every block of [`BLOCKS`], built from a report (`report.json` as JSON).
+pub fn readme_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, ReadmeError> {
+    Ok(vec![
+        (BLOCKS[0], pose_estimation(report)?),
+        (BLOCKS[1], pbvs(report)?),
+        (BLOCKS[2], servo_laws(report)?),
+        (BLOCKS[3], ekf_control_input(report)?),
+        (BLOCKS[4], outliers(report)?),
+    ])
+}
+
+/// A README with its blocks rewritten from the report.
+pub fn rewrite(readme: &str, report: &Value) -> Result<String, String> {
+    let mut text = readme.to_string();
+    for (name, content) in readme_blocks(report).map_err(|e| e.to_string())? {
+        text = doc_tables::replace_block(&text, name, &content).map_err(|e| e.to_string())?;
+    }
+    Ok(text)
+}
+
+/// The README's lines that differ from the report's tables.
+pub fn check(readme: &str, report: &Value) -> Result<Vec<BlockDifference>, String> {
+    let mut diffs = Vec::new();
+    for (name, content) in readme_blocks(report).map_err(|e| e.to_string())? {
+        diffs.extend(doc_tables::compare_block(readme, name, &content, README_TOLERANCE).map_err(|e| e.to_string())?);
+    }
+    Ok(diffs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sig3_and_joined() {
+        assert_eq!(sig3(4.314), "4.31");
+        assert_eq!(sig3(21.34), "21.3");
+        assert_eq!(joined(&["0 px".into(), "0 px".into()]), "0 px");
+        assert_eq!(joined(&["1".into(), "2".into()]), "1 / 2");
+    }
+
+    #[test]
+    fn a_missing_run_is_an_error_that_names_it() {
+        let e = readme_blocks(&serde_json::json!({"runs": []})).unwrap_err();
+        assert!(e.to_string().contains("scenarios/paper_pose_estimation.json"), "{e}");
+    }
+}
