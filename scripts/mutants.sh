@@ -8,6 +8,8 @@
 #   scripts/mutants.sh            # all mutants (~6 600: about 9 h on 2 cores)
 #   scripts/mutants.sh 0/20       # every 20th mutant (round-robin), ~330: about 40 min
 #   JOBS=1 scripts/mutants.sh 3/20
+#   SHUFFLE=1 scripts/mutants.sh 0/20   # in random order: stopped early, what was tested is
+#                                       # still a uniform sample of the shard
 #
 # The core builds without Rerun (--no-default-features), so the tests are the library's
 # unit tests and the integration tests that need no recorder (degenerate, properties,
@@ -24,7 +26,7 @@ fi
 args=(--no-default-features --profile mutants
   -f src/camera.rs -f src/geometry.rs -f 'src/estimate/**' -f 'src/robot/**'
   -f 'src/control/**' -f 'src/sim/**'
-  --sharding round-robin -j "${JOBS:-2}" -o "${OUT:-target/mutants-out}")
+  --sharding round-robin ${SHUFFLE:+--shuffle} -j "${JOBS:-2}" -o "${OUT:-target/mutants-out}")
 if [ -n "$shard" ]; then
   args+=(--shard "$shard")
 fi
