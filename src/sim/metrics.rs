@@ -135,6 +135,12 @@ impl ErrorAccumulator {
     }
 }
 
+/// How far (degrees) a joint angle `q` (rad) lies beyond its limits `[lower, upper]`
+/// (rad); 0 within them.
+pub fn limit_excess_deg(q: f64, lower: f64, upper: f64) -> f64 {
+    (lower - q).max(q - upper).max(0.0).to_degrees()
+}
+
 /// The metrics of a pose-estimation run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PoseEstimationMetrics {
@@ -465,8 +471,7 @@ impl PbvsAccumulator {
                 self.lower.get(j).copied().unwrap_or(f64::NEG_INFINITY),
                 self.upper.get(j).copied().unwrap_or(f64::INFINITY),
             );
-            let excess = (lo - c).max(c - hi).max(0.0).to_degrees();
-            m.max_limit_violation_deg = m.max_limit_violation_deg.max(excess);
+            m.max_limit_violation_deg = m.max_limit_violation_deg.max(limit_excess_deg(*c, lo, hi));
         }
         self.times.push(s.elapsed_ns);
     }
@@ -510,6 +515,20 @@ mod tests {
         assert_eq!(m.estimates, 3);
         assert_eq!(m.mean_reprojection_px, 3.0);
         assert_eq!(ErrorAccumulator::default().finish().mean_reprojection_px, 0.0);
+    }
+
+    #[test]
+    fn limit_excess_is_the_distance_beyond_either_limit() {
+        let (lo, hi) = (-1.0_f64, 2.0_f64);
+        assert_eq!(limit_excess_deg(0.5, lo, hi), 0.0);
+        assert_eq!(limit_excess_deg(lo, lo, hi), 0.0);
+        assert!((limit_excess_deg(-1.5, lo, hi) - 0.5_f64.to_degrees()).abs() < 1e-12);
+        assert!((limit_excess_deg(2.25, lo, hi) - 0.25_f64.to_degrees()).abs() < 1e-12);
+        // the Catalyst-5T's J1 (±175°) at +10°: well within
+        assert_eq!(
+            limit_excess_deg(10f64.to_radians(), -175f64.to_radians(), 175f64.to_radians()),
+            0.0
+        );
     }
 
     /// The table a recording holds does not depend on the wall-clock timings, however wide
