@@ -36,3 +36,53 @@ fn noise_serialises_without_its_defaults_and_with_what_differs() {
     // and it reads back as it was
     assert_eq!(serde_json::from_value::<ImageNoise>(v).unwrap(), other);
 }
+
+#[test]
+fn a_joint_at_its_lower_limit_commanded_outward_is_held() {
+    use nalgebra::{DVector, Vector6};
+    use vservo::control::joint_rates::JointRateSolver;
+    use vservo::robot::catalyst5t;
+    let arm = catalyst5t::arm();
+    let limits = arm.limits();
+    // controller J4 exactly on its lower limit (−110°), the others inside theirs
+    let c = [0.0, 60.0, -60.0, -110.0, 0.0].map(|d: f64| d.to_radians());
+    let q = limits.dh_angles(&c);
+    let jc = arm.controller_jacobian(&q);
+    // a twist that drives controller J4 outward (negative) and J1 a little
+    let mut dc = DVector::zeros(5);
+    dc[3] = -0.5;
+    dc[0] = 0.1;
+    let twist = Vector6::from_column_slice((&jc * &dc).as_slice());
+    let solver = JointRateSolver::default();
+    let r = solver.solve(&arm, &q, &twist).unwrap();
+    assert_eq!(r.held, vec![3]);
+    assert_eq!(r.controller[3], 0.0);
+    // commanded inward it is free
+    let r_in = solver.solve(&arm, &q, &(-twist)).unwrap();
+    assert!(
+        r_in.held.is_empty() && r_in.controller[3] > 0.0,
+        "{:?}",
+        r_in.controller
+    );
+}
+
+#[test]
+fn posit_centroid_reads_the_centre_of_the_image_points_noise_free() {
+    use vservo::estimate::{make_estimator, EstimatorParams, Method};
+    use vservo::geometry::{pose_distance, pose_from_vector, PoseVector};
+    use vservo::target::Target;
+    let cam = Camera::default();
+    let k = cam.intrinsics();
+    let cube = Target::cube(0.1).points3();
+    let mut est = make_estimator(Method::PositCentroid, &EstimatorParams::default(), 0.04);
+    // off the axis the centroid is not the image of the centre: the reading's bias is
+    // the whole error (measured 0.41, 1.01 and 0.009 mm for these three poses; bound
+    // 1.5 mm), and the rotation is exact
+    for (x, y, z) in [(0.05, -0.03, 0.6), (-0.08, 0.06, 0.5), (0.0, 0.0, 0.7)] {
+        let truth = pose_from_vector(&PoseVector::new(x, y, z, 0.3, -0.2, 0.25));
+        let image: Vec<_> = cube.iter().map(|p| k.project(&(truth * p))).collect();
+        let e = est.estimate(&k, &cube, &image).unwrap();
+        let (dt, dr) = pose_distance(&e.camera_from_target, &truth);
+        assert!(dt < 1.5e-3 && dr < 1e-9, "at ({x}, {y}, {z}): {dt} m, {dr} rad");
+    }
+}
