@@ -39,26 +39,65 @@ fn all_estimators(object: &[Point3<f64>], image: &[Point2<f64>]) -> Vec<(Method,
         .collect()
 }
 
-/// The invariant: an error, or a finite pose with a finite reprojection error and every
-/// point in front of the camera.
-fn assert_error_or_finite(results: &[(Method, Result<PoseEstimate, EstimateError>)], object: &[Point3<f64>]) {
+/// An outcome in a word: `ok`, or the kind of error (the variant of [`EstimateError`]).
+fn kind(r: &Result<PoseEstimate, EstimateError>) -> &'static str {
+    match r {
+        Ok(_) => "ok",
+        Err(EstimateError::InsufficientCorrespondences { .. }) => "insufficient",
+        Err(EstimateError::MismatchedLengths { .. }) => "mismatched",
+        Err(EstimateError::InvalidInput { .. }) => "invalid",
+        Err(EstimateError::CoplanarPoints { .. }) => "coplanar",
+        Err(EstimateError::NotPlanar { .. }) => "not-planar",
+        Err(EstimateError::Degenerate { .. }) => "degenerate",
+        Err(EstimateError::BehindCamera) => "behind",
+        Err(EstimateError::NotConverged { .. }) => "not-converged",
+        Err(EstimateError::NotInitialised { .. }) => "not-initialised",
+    }
+}
+
+/// Each method's outcome is the one expected (`expected[i]` for `Method::ALL[i]`: `ok`
+/// or an error kind of [`kind`]), and every pose returned is finite, with a finite
+/// reprojection error and every point in front of the camera. Returns how many
+/// succeeded (the count `expected` implies, checked here too).
+fn assert_outcomes(
+    results: &[(Method, Result<PoseEstimate, EstimateError>)],
+    object: &[Point3<f64>],
+    expected: &[&str; 8],
+    case: &str,
+) -> usize {
+    assert_eq!(results.len(), expected.len());
+    let got: Vec<(Method, &str)> = results.iter().map(|(m, r)| (*m, kind(r))).collect();
+    let want: Vec<(Method, &str)> = Method::ALL.iter().copied().zip(expected.iter().copied()).collect();
+    assert_eq!(got, want, "{case}: {results:?}");
+    let mut ok = 0;
     for (m, r) in results {
         if let Ok(est) = r {
-            assert!(pose_is_finite(&est.camera_from_target), "{m}: non-finite pose");
+            ok += 1;
+            assert!(pose_is_finite(&est.camera_from_target), "{case} {m}: non-finite pose");
             assert!(
                 est.reprojection_rms_px.is_none_or(f64::is_finite),
-                "{m}: non-finite RMS"
+                "{case} {m}: non-finite RMS"
             );
             for p in object {
-                assert!((est.camera_from_target * p).z > 0.0, "{m}: a point behind the camera");
+                assert!(
+                    (est.camera_from_target * p).z > 0.0,
+                    "{case} {m}: a point behind the camera"
+                );
             }
         }
     }
+    assert_eq!(ok, expected.iter().filter(|k| **k == "ok").count());
+    ok
 }
 
 fn scenario_path(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name)
 }
+
+/// `Method::ALL`'s outcomes on a planar target: POSIT and its centroid variant refuse.
+const COPLANAR: [&str; 8] = ["coplanar", "coplanar", "ok", "ok", "ok", "ok", "ok", "ok"];
+/// On the cube (not planar), noise-free or not: IPPE refuses, every other method solves.
+const CUBE: [&str; 8] = ["ok", "ok", "ok", "ok", "ok", "ok", "not-planar", "ok"];
 
 /// Coplanar targets: POSIT (and the centroid variant) refuse with `CoplanarPoints`;
 /// EPnP's planar case (3 control points) recovers the pose exactly; the EKF, initialised
@@ -77,7 +116,9 @@ fn coplanar_targets_posit_refuses_epnp_solves() {
         ] {
             let image = project(&truth, &object);
             let results = all_estimators(&object, &image);
-            assert_error_or_finite(&results, &object);
+            let case = format!("coplanar, {} points", object.len());
+            let ok = assert_outcomes(&results, &object, &COPLANAR, &case);
+            assert_eq!(ok, 6, "{case}");
             for (m, r) in &results {
                 match m {
                     Method::Posit | Method::PositCentroid => {
@@ -107,8 +148,12 @@ fn coplanar_targets_posit_refuses_epnp_solves() {
     );
 }
 
-/// Collinear and nearly collinear points: an error from every estimator (never a NaN);
-/// slightly off the line, an error or a finite pose.
+/// Collinear and nearly collinear points (off the line by ≤ 1e-7 m): POSIT says
+/// `CoplanarPoints`, every other method `Degenerate` (never a NaN). Off the line by
+/// 1e-5 and 1e-4 (of a 14 cm line), POSIT still refuses as coplanar, IPPE as not planar,
+/// and EPnP, EPnP+GN, the EKF, SQPnP and RANSAC recover the pose (measured on
+/// 2026-12-15: worst 5.2e-12 m / 4.2e-9 rad, EPnP at 1e-5; tolerance 1e-8, about 2.4×,
+/// because these are rounding-level); at 1e-3 every method but IPPE solves.
 #[test]
 fn near_collinear_points_are_errors_never_nan() {
     let truth = pose(0.01, 0.02, 0.6, 0.2, 0.3, 0.1);
@@ -121,9 +166,20 @@ fn near_collinear_points_are_errors_never_nan() {
             .collect();
         let image = project(&truth, &object);
         let results = all_estimators(&object, &image);
-        for (m, r) in &results {
-            assert!(r.is_err(), "{m} at offset {offset}: {r:?}");
-        }
+        let expected = [
+            "coplanar",
+            "coplanar",
+            "degenerate",
+            "degenerate",
+            "degenerate",
+            "degenerate",
+            "degenerate",
+            "degenerate",
+        ];
+        assert_eq!(
+            assert_outcomes(&results, &object, &expected, &format!("offset {offset}")),
+            0
+        );
     }
     // off the line by 1e-4 of its length: whatever each estimator does, nothing NaN
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -139,51 +195,78 @@ fn near_collinear_points_are_errors_never_nan() {
             })
             .collect();
         let image = project(&truth, &object);
-        assert_error_or_finite(&all_estimators(&object, &image), &object);
+        let results = all_estimators(&object, &image);
+        let case = format!("off the line by {offset}");
+        let expected = if offset < 1e-3 {
+            ["coplanar", "coplanar", "ok", "ok", "ok", "ok", "not-planar", "ok"]
+        } else {
+            CUBE
+        };
+        assert_outcomes(&results, &object, &expected, &case);
+        for (m, r) in &results {
+            if let (Method::Epnp | Method::EpnpGn | Method::Ekf | Method::Sqpnp | Method::Ransac, Ok(est)) = (m, r) {
+                let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
+                assert!(dt < 1e-8 && dr < 1e-8, "{case} {m}: {dt:e} m {dr:e} rad");
+            }
+        }
     }
 }
 
 /// Very close (a 2 cm cube 6 cm away) and very far (the 10 cm cube 50 m away, ~1.2 px
-/// across): noise-free, POSIT, EPnP, SQPnP and RANSAC are still exact up to the
-/// conditioning (IPPE refuses the cube: not planar); with 1 px noise far away the
-/// estimate is poor, but an error or a finite pose.
+/// across), noise-free: every method but IPPE (which refuses the cube: not planar)
+/// succeeds and is exact up to rounding, in translation and rotation; posit-centroid
+/// keeps its bias (the centroid is not the image of the centre), in translation only.
+/// Measured on 2026-12-15: close, worst 1.3e-11 m / 1.0e-10 rad (POSIT), posit-centroid
+/// 7.28e-5 m; far, worst 2.4e-10 m (POSIT) / 5.4e-11 rad, posit-centroid 5.83e-7 m. The
+/// tolerances: 1e-9 for the rounding-level values (≥ 4× the worst: rounding moves with
+/// the platform), 1.4× and 1.7× the posit-centroid biases. With 1 px noise far away the
+/// estimate is poor, but all 50 noisy frames give the same outcomes: a finite pose from
+/// each of the seven, IPPE's refusal.
 #[test]
 fn targets_very_close_and_very_far() {
     let close = Target::cube(0.02).points3();
     let truth = pose(0.002, -0.001, 0.06, 0.3, 0.2, -0.1);
-    for (m, r) in all_estimators(&close, &project(&truth, &close)) {
-        if m == Method::Ippe {
-            // IPPE is for planar targets
-            assert_eq!(r, Err(EstimateError::NotPlanar { method: "ippe" }));
-            continue;
-        }
-        let est = r.unwrap_or_else(|e| panic!("{m} close: {e}"));
+    let results = all_estimators(&close, &project(&truth, &close));
+    assert_eq!(assert_outcomes(&results, &close, &CUBE, "close"), 7);
+    assert_eq!(results[6].1, Err(EstimateError::NotPlanar { method: "ippe" }));
+    for (m, r) in &results {
+        let Ok(est) = r else { continue };
         let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
-        let tol = if m == Method::PositCentroid { 5e-3 } else { 1e-6 };
-        assert!(dt < tol && dr < 0.05, "{m} close: {dt} m {dr} rad");
+        let tol_t = if *m == Method::PositCentroid { 1e-4 } else { 1e-9 };
+        assert!(dt < tol_t && dr < 1e-9, "{m} close: {dt:e} m {dr:e} rad");
     }
     let cube = Target::cube(0.1).points3();
     let far = pose(0.5, -0.3, 50.0, 0.3, 0.2, -0.1);
     let image = project(&far, &cube);
     let results = all_estimators(&cube, &image);
-    assert_error_or_finite(&results, &cube);
+    assert_eq!(assert_outcomes(&results, &cube, &CUBE, "far"), 7);
     for (m, r) in &results {
-        if let (Method::Epnp | Method::EpnpGn | Method::Posit | Method::Sqpnp | Method::Ransac, Ok(est)) = (m, r) {
-            let (dt, _) = pose_distance(&est.camera_from_target, &far);
-            assert!(dt < 0.5, "{m} far, noise-free: {dt} m");
-        }
+        let Ok(est) = r else { continue };
+        let (dt, dr) = pose_distance(&est.camera_from_target, &far);
+        let tol_t = if *m == Method::PositCentroid { 1e-6 } else { 1e-9 };
+        assert!(dt < tol_t && dr < 1e-9, "{m} far, noise-free: {dt:e} m {dr:e} rad");
     }
     let mut rng = ChaCha8Rng::seed_from_u64(50);
     let noise = PixelNoise { sigma: 1.0 };
-    for _ in 0..50 {
+    let mut solved = 0;
+    for frame in 0..50 {
         let noisy: Vec<Point2<f64>> = image.iter().map(|p| noise.apply(*p, &mut rng)).collect();
-        assert_error_or_finite(&all_estimators(&cube, &noisy), &cube);
+        solved += assert_outcomes(
+            &all_estimators(&cube, &noisy),
+            &cube,
+            &CUBE,
+            &format!("far, 1 px, {frame}"),
+        );
     }
+    assert_eq!(solved, 7 * 50);
 }
 
 /// Points behind the camera: the camera never reports them (`Observation::capture`
-/// drops them), and an image made of their (mirrored) projections gives every estimator
-/// either `BehindCamera`, another error, or a finite pose with the points in front.
+/// drops them). An image made of their (mirrored) projections: EPnP (and EPnP+GN, the
+/// EKF it initialises) finds no pose (`Degenerate`); POSIT, posit-centroid, SQPnP and
+/// RANSAC return the mirrored pose with every point in front; IPPE refuses the cube.
+/// A cube straddling the camera centre (z from −0.03 to 0.07 m): EPnP, EPnP+GN, the EKF,
+/// SQPnP and RANSAC say `BehindCamera`, POSIT does not converge. 16 errors of 24.
 #[test]
 fn points_behind_the_camera() {
     let cube = Target::cube(0.1).points3();
@@ -193,18 +276,36 @@ fn points_behind_the_camera() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let obs = vservo::camera::Observation::capture(&cam, &points, &PixelNoise { sigma: 0.0 }, &mut rng);
     assert!(obs.is_empty(), "points behind the camera are not seen");
-    let mut outcomes = Vec::new();
-    for truth in [
-        behind,
-        pose(0.05, 0.0, -0.3, 1.0, 0.2, 0.4),
-        pose(0.0, 0.0, 0.02, 0.0, 0.0, 0.0), // straddling the camera centre
+    let mirrored = [
+        "ok",
+        "ok",
+        "degenerate",
+        "degenerate",
+        "degenerate",
+        "ok",
+        "not-planar",
+        "ok",
+    ];
+    let straddling = [
+        "not-converged",
+        "not-converged",
+        "behind",
+        "behind",
+        "behind",
+        "behind",
+        "not-planar",
+        "behind",
+    ];
+    let mut solved = 0;
+    for (truth, expected, case) in [
+        (behind, mirrored, "behind"),
+        (pose(0.05, 0.0, -0.3, 1.0, 0.2, 0.4), mirrored, "behind, turned"),
+        (pose(0.0, 0.0, 0.02, 0.0, 0.0, 0.0), straddling, "straddling"),
     ] {
         let image = project(&truth, &cube);
-        let results = all_estimators(&cube, &image);
-        assert_error_or_finite(&results, &cube);
-        outcomes.extend(results.into_iter().map(|(_, r)| r.err()));
+        solved += assert_outcomes(&all_estimators(&cube, &image), &cube, &expected, case);
     }
-    assert!(outcomes.iter().any(|e| e.is_some()), "some estimator notices");
+    assert_eq!(solved, 8, "16 of the 24 calls fail");
 }
 
 struct Collect {
