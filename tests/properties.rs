@@ -22,6 +22,31 @@ use vservo::robot::{catalyst5t, ArmRobot};
 use vservo::scenario::SinusoidPath;
 use vservo::target::Target;
 
+/// The seed of these property tests: every run draws the same cases (CI is deterministic).
+const PROPTEST_SEED: u64 = 2016;
+
+/// `cases` cases drawn by ChaCha from [`PROPTEST_SEED`], no failure file written into the
+/// source tree (proptest prints the minimal failing input instead). Proptest's
+/// `PROPTEST_RNG_SEED=<u64>` replaces the seed (`PROPTEST_CASES` the count): `proptest!`
+/// applies the environment over this configuration. The seed in use is printed to
+/// stderr, which the test harness shows with a failure.
+fn seeded(cases: u32) -> ProptestConfig {
+    use proptest::test_runner::{contextualize_config, RngAlgorithm, RngSeed};
+    let config = ProptestConfig {
+        cases,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        rng_seed: RngSeed::Fixed(PROPTEST_SEED),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    };
+    let used = contextualize_config(config.clone());
+    eprintln!(
+        "proptest: {} cases, ChaCha, seed {} (replay: PROPTEST_RNG_SEED={})",
+        used.cases, used.rng_seed, used.rng_seed
+    );
+    config
+}
+
 fn path(mean: [f64; 3], amp: [f64; 6], periods: [f64; 6], phases: [f64; 6]) -> SinusoidPath {
     SinusoidPath {
         mean_xyz: mean,
@@ -95,7 +120,7 @@ fn assert_every_method_exact(k: &Intrinsics, object: &[Point3<f64>], truth: &Pos
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(seeded(200))]
 
     /// Noise-free images with intrinsics that are not the paper's (fx ≠ fy, principal
     /// point off centre, so swapped or misplaced intrinsics would show): every method is
@@ -207,7 +232,7 @@ fn sqpnp_reaches_the_cramer_rao_bound() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(seeded(48))]
 
     /// The EKF on a random smooth 6-DOF path (noise-free images, R matched to them):
     /// after a second of tracking it stays within 2 mm and 0.2° of the truth; with
@@ -398,7 +423,7 @@ fn random_arm(params: &[(f64, f64, f64, f64)]) -> SerialArm {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(500))]
+    #![proptest_config(seeded(500))]
 
     /// The Catalyst-5T anywhere within its limits: the Jacobian matches finite
     /// differences to 1e-6; the flange rotation is a rotation; the last link frame is

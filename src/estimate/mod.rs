@@ -565,6 +565,36 @@ pub fn make_estimator(method: Method, params: &EstimatorParams, period: f64) -> 
     }
 }
 
+/// The estimators' property tests run the same cases on every run (CI is deterministic).
+#[cfg(test)]
+pub(crate) mod proptest_seed {
+    use proptest::test_runner::{contextualize_config, Config, RngAlgorithm, RngSeed};
+
+    /// The seed of the estimators' property tests.
+    pub const SEED: u64 = 2016;
+
+    /// `cases` cases drawn by ChaCha from [`SEED`], no failure file written (the
+    /// minimal failing input is printed instead). Proptest's `PROPTEST_RNG_SEED=<u64>`
+    /// replaces the seed (and `PROPTEST_CASES` the count): `proptest!` applies the
+    /// environment over this configuration. The seed in use is printed to stderr, which
+    /// the test harness shows with a failure.
+    pub fn config(cases: u32) -> Config {
+        let config = Config {
+            cases,
+            rng_algorithm: RngAlgorithm::ChaCha,
+            rng_seed: RngSeed::Fixed(SEED),
+            failure_persistence: None,
+            ..Config::default()
+        };
+        let used = contextualize_config(config.clone());
+        eprintln!(
+            "proptest: {} cases, ChaCha, seed {} (replay: PROPTEST_RNG_SEED={})",
+            used.cases, used.rng_seed, used.rng_seed
+        );
+        config
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

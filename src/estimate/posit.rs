@@ -232,7 +232,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #![proptest_config(crate::estimate::proptest_seed::config(2000))]
         /// Noise-free perspective images: POSIT recovers the pose to 1e-6 m and 1e-6 rad.
         #[test]
         fn noise_free_recovery(x in -0.15..0.15f64, y in -0.15..0.15f64, z in 0.35..1.5f64,

@@ -502,7 +502,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(3000))]
+        #![proptest_config(crate::estimate::proptest_seed::config(3000))]
 
         /// Noise-free cube, 0.3–1.5 m in front, random rotations: exact to 1e-6 m, 1e-6 rad.
         #[test]
@@ -521,8 +521,34 @@ mod tests {
         }
     }
 
+    /// The two cases proptest once shrank failures to (they were kept in
+    /// `proptest-regressions/estimate/epnp.txt`, which proptest stopped reading when
+    /// EPnP became `epnp/mod.rs`): now plain tests. The cube face-on at 0.3 m, and the
+    /// random cloud of 6 points from seed 0 at 0.4 m.
+    #[test]
+    fn former_proptest_failures_are_exact() {
+        let cube = Target::cube(0.1).points3();
+        let face_on = pose_from_vector(&PoseVector::new(0.0, 0.0, 0.3, 0.0, 0.0, 0.0));
+        assert_recovers(epnp().as_mut(), &face_on, &cube, 1e-6);
+        assert_recovers(epnp_gn().as_mut(), &face_on, &cube, 1e-6);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let object: Vec<Point3<f64>> = (0..6)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.15),
+                ) + Vector3::new(0.3, -0.2, 0.1)
+            })
+            .collect();
+        let mut truth = random_pose(&mut rng, 0.4);
+        truth.translation.vector -= truth.rotation * Vector3::new(0.3, -0.2, 0.1);
+        assert_recovers(epnp().as_mut(), &truth, &object, 1e-6);
+        assert_recovers(epnp_gn().as_mut(), &truth, &object, 1e-6);
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(1000))]
+        #![proptest_config(crate::estimate::proptest_seed::config(1000))]
 
         /// Random non-planar clouds of 6–50 points, noise-free: exact.
         #[test]
