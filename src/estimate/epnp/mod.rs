@@ -646,7 +646,12 @@ mod tests {
         }
     }
 
-    /// 1 px noise, cube 0.5 m away, 500 trials: the refinement is not worse on average.
+    /// 1 px noise, cube 0.5 m away, 500 trials: the refinement is not worse on average,
+    /// and both are near the Cramér–Rao bound (`crate::crlb::pose_bound`, its RMS over
+    /// the same poses). Measured on 2026-12-15: bound 2.059 mm / 9.206 mrad RMS, EPnP
+    /// 1.242× / 1.119× the bound, EPnP+GN 0.983× / 1.015×. The limits are those × 1.1
+    /// (a 500-trial RMS moves by ≈ 1/√1000 ≈ 3 % with the draw: three of those), and
+    /// EPnP+GN no better than 0.9× (the bound is a bound).
     #[test]
     fn refinement_is_not_worse_under_noise() {
         let k = intrinsics();
@@ -656,6 +661,7 @@ mod tests {
         // mean and mean-square translation (m) and rotation (rad) errors
         let (mut plain, mut refined) = ([0.0; 4], [0.0; 4]);
         let (mut iterations, trials) = (0, 500);
+        let mut bound = [0.0; 2];
         for _ in 0..trials {
             let truth = pose_from_vector(&PoseVector::new(
                 0.0,
@@ -669,6 +675,9 @@ mod tests {
                 .into_iter()
                 .map(|p| noise.apply(p, &mut rng))
                 .collect();
+            let crlb = crate::crlb::pose_bound(&k, &truth, &cube, noise.sigma).unwrap();
+            bound[0] += crlb.translation_rms_m.powi(2) / trials as f64;
+            bound[1] += crlb.rotation_rms_rad.powi(2) / trials as f64;
             let a = epnp().estimate(&k, &cube, &image).unwrap();
             let b = epnp_gn().estimate(&k, &cube, &image).unwrap();
             assert!(b.reprojection_rms_px.unwrap() <= a.reprojection_rms_px.unwrap() + 1e-12);
@@ -692,8 +701,21 @@ mod tests {
         }
         println!("{:.2} refinement steps on average", iterations as f64 / trials as f64);
         assert!(refined[0] <= plain[0] && refined[1] <= plain[1]);
-        // and both are of the order of the Cramér–Rao bound (2.04 mm, 9.30 mrad)
-        assert!(plain[0] < 3.0 * 2.04e-3 && plain[1] < 3.0 * 9.30e-3);
+        let bound = [bound[0].sqrt(), bound[1].sqrt()];
+        let ratio = |e: &[f64; 4]| [e[2].sqrt() / bound[0], e[3].sqrt() / bound[1]];
+        let (p, r) = (ratio(&plain), ratio(&refined));
+        println!(
+            "bound {:.3} mm {:.3} mrad; epnp {:.3}× / {:.3}×, epnp-gn {:.3}× / {:.3}×",
+            bound[0] * 1e3,
+            bound[1] * 1e3,
+            p[0],
+            p[1],
+            r[0],
+            r[1]
+        );
+        assert!(p[0] <= 1.242 * 1.1 && p[1] <= 1.119 * 1.1, "epnp: {p:?} × the bound");
+        assert!(r[0] <= 0.983 * 1.1 && r[1] <= 1.015 * 1.1, "epnp-gn: {r:?} × the bound");
+        assert!(r[0] >= 0.9 && r[1] >= 0.9, "epnp-gn below the bound: {r:?}");
         assert!(iterations >= trials, "the refinement must take steps on noisy data");
     }
 
