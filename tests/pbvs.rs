@@ -561,9 +561,20 @@ fn catalyst_converges_from_twenty_random_starts_with_every_estimator() {
     for (seed, t, r, et, er) in &ekf_outside {
         eprintln!("    seed {seed:2}: true {t:.3} mm {r:.4}°, EKF flange-frame estimation error {et:.4} mm {er:.4}°");
     }
-    // the reference of notes/performance.md: median 68, at most 76 with the truth
+    // The run is deterministic: the truth's steps are pinned, as measured on 2026-12-15
+    // (median 69.5, at most 76, at least 57). An independent implementation of the same
+    // loop converges in a median of 68 steps, at most 76 (docs/design.md, "Reference
+    // figures"); vservo stops after 3 frames in a row within the tolerance.
     let truth = &steps["truth"];
-    assert!(median(truth) <= 75.0 && *truth.iter().max().unwrap() <= 90, "{truth:?}");
+    assert_eq!(
+        (
+            median(truth),
+            *truth.iter().max().unwrap(),
+            *truth.iter().min().unwrap()
+        ),
+        (69.5, 76, 57),
+        "{truth:?}"
+    );
     for name in ["posit", "epnp", "epnp-gn"] {
         assert_eq!(&steps[name], truth, "{name} on noise-free images steps like the truth");
     }
@@ -914,10 +925,15 @@ fn paper_scenarios_converge_and_their_recordings_read_back() {
         assert_eq!(m.runs.len(), setup.runs.len(), "{file}");
         for r in &m.runs {
             assert!(r.converged && r.stop == "converged", "{file} {}: {}", r.run, r.stop);
+            // measured on 2026-12-15: at most 2.00 mm and 0.351° (posit in
+            // compare_pbvs_estimators.json; the others 1.24–1.81 mm, 0.09–0.22°);
+            // margin 1.25
             assert!(
-                r.final_flange_error_mm <= 5.0 && r.final_flange_error_deg <= 1.0,
-                "{file} {}",
-                r.run
+                r.final_flange_error_mm <= 2.5 && r.final_flange_error_deg <= 0.44,
+                "{file} {}: {} mm {}°",
+                r.run,
+                r.final_flange_error_mm,
+                r.final_flange_error_deg
             );
             assert_eq!(r.max_limit_violation_deg, 0.0);
             assert_eq!(r.min_visible_features, 8);
@@ -968,10 +984,12 @@ fn paper_scenarios_converge_and_their_recordings_read_back() {
         let desired = &summary.scalars["/plots/fig13_z/desired"];
         let z = setup.desired_camera_from_target().translation.vector.z;
         assert!(desired.iter().all(|(_, v)| (v - z).abs() < 1e-12), "{file}");
-        // and each run ends on it (Z within 5 mm)
+        // and each run ends on it: Z within 1 mm (measured on 2026-12-15: at most
+        // 0.77 mm, posit in compare_pbvs_estimators.json; margin 1.3)
         for r in &m.runs {
             let series = &summary.scalars[&format!("/plots/fig13_z/{}", r.run)];
-            assert!((series.last().unwrap().1 - z).abs() < 5e-3, "{file} {}", r.run);
+            let dz = series.last().unwrap().1 - z;
+            assert!(dz.abs() < 1e-3, "{file} {}: final Z {dz:e} m from the desired", r.run);
         }
         eprintln!(
             "{file}: {}",
@@ -1481,4 +1499,264 @@ fn ibvs_takes_its_depths_from_the_estimate_or_the_truth() {
     let (a, b) = first_twists(1.0);
     let d = (a - b).norm() / a.norm();
     assert!(d > 1e-5 && d < 0.05, "relative difference {d}");
+}
+
+// ---------------------------------------------------------------- 10. the other stop reasons
+
+/// The step limit: a run that needs N steps to converge converges with `max_steps = N`
+/// and stops with `MaxSteps` after exactly N − 1 steps with `max_steps = N − 1`, every
+/// one of which moved the robot. Five steps stop every run far from the goal.
+#[test]
+fn the_step_limit_stops_a_run_after_exactly_max_steps() {
+    let mut v = paper_noise_free();
+    v["estimators"] = json!(["posit", "epnp", "ekf"]);
+    v["pbvs"]["include_truth"] = json!(true);
+    let (_, full) = simulate(&parse(&v));
+    for (i, run) in full.iter().enumerate() {
+        assert_eq!(run.end.stop, StopReason::Converged, "{}", run.name());
+        let n = run.steps.len();
+        for (max_steps, stop) in [(n, StopReason::Converged), (n - 1, StopReason::MaxSteps)] {
+            v["pbvs"]["max_steps"] = json!(max_steps);
+            let (_, runs) = simulate(&parse(&v));
+            let r = &runs[i];
+            assert_eq!(
+                (&r.end.stop, r.end.steps, r.steps.len()),
+                (&stop, max_steps, max_steps),
+                "{}",
+                r.name()
+            );
+            // the same steps as the run without the limit, up to it
+            for (a, b) in r.steps.iter().zip(&run.steps) {
+                assert_eq!(a.q, b.q, "{} step {}", r.name(), a.step);
+            }
+        }
+    }
+    v["pbvs"]["max_steps"] = json!(5);
+    let (_, runs) = simulate(&parse(&v));
+    assert_eq!(runs.len(), 4);
+    for r in &runs {
+        assert_eq!(r.end.stop, StopReason::MaxSteps, "{}", r.name());
+        assert_eq!(r.steps.iter().map(|s| s.step).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        assert!(
+            r.steps.iter().all(|s| s.motion.is_some()),
+            "{}: every step moved",
+            r.name()
+        );
+        assert!(r.last().true_error.0 > 0.01, "{}: still far", r.name());
+        assert_eq!(r.metrics.stop, "step limit reached");
+    }
+    assert_eq!(
+        serde_json::to_value(&StopReason::MaxSteps).unwrap()["reason"],
+        "max-steps"
+    );
+    assert_eq!(StopReason::MaxSteps.to_string(), "step limit reached");
+}
+
+/// A target of five points: a 10 cm square (z = 0) and one point 10 cm above it, seen
+/// near the right border of the desired image (x ≈ 1200 of 1280 px). The start is the
+/// desired configuration with the wrist rolled by 178°: on the way back the image turns
+/// about the principal point and the fifth point passes beyond the top or bottom border
+/// (the image is 1024 px high) while the square stays in view. POSIT, left with the four
+/// coplanar points — enough features, no pose — stops with `EstimationFailed` at that
+/// frame; EPnP (planar case) servos on through the loss and converges.
+#[test]
+fn an_estimator_error_stops_the_run_with_its_message() {
+    let mut v = scenario_value("paper_pbvs_epnp.json");
+    v["noise"] = json!({ "sigma": 0.0 });
+    v["target"] = json!({ "points": [
+        [-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0], [0.128, -0.055, 0.1]
+    ] });
+    v["estimators"] = json!(["posit", "epnp"]);
+    v["pbvs"]["start"] = json!({ "q_deg": [0, 80, -100, 20, 178] });
+    let (_, runs) = simulate(&parse(&v));
+    let (posit, epnp) = (&runs[0], &runs[1]);
+    assert_eq!((posit.name(), epnp.name()), ("posit", "epnp"));
+    let StopReason::EstimationFailed { message } = &posit.end.stop else {
+        panic!("posit: {:?}", posit.end.stop);
+    };
+    assert!(message.contains("non-coplanar"), "{message}");
+    let last = posit.last();
+    // enough features in view (not `FeaturesLost`): the four of the square
+    assert_eq!(last.observation.ids, vec![0, 1, 2, 3]);
+    assert!(last.observation.len() >= pbvs::MIN_FEATURES);
+    assert!(last.estimate.is_none() && last.control.is_none() && last.motion.is_none());
+    // before it, all five in view, estimated and moved
+    for s in &posit.steps[..posit.steps.len() - 1] {
+        assert_eq!(s.observation.len(), 5, "step {}", s.step);
+        assert!(s.estimate.is_some() && s.motion.is_some(), "step {}", s.step);
+    }
+    assert!(posit.steps.len() > 1, "the fifth point leaves during the motion");
+    assert_eq!(posit.metrics.stop, format!("estimation failed: {message}"));
+    let json = serde_json::to_value(&posit.end.stop).unwrap();
+    assert_eq!(json["reason"], "estimation-failed");
+    assert_eq!(json["message"], message.as_str());
+    // EPnP loses the fifth point too, for some frames, estimates from the square and
+    // converges
+    let square_only = epnp.steps.iter().filter(|s| s.observation.ids == [0, 1, 2, 3]).count();
+    assert!(square_only > 0, "EPnP's run loses the fifth point too");
+    assert!(epnp.steps.iter().all(|s| s.estimate.is_some()));
+    assert_eq!(epnp.end.stop, StopReason::Converged);
+}
+
+/// The robot fails to move: the joint-rate solver is given a negative damping (which
+/// the scenario validation refuses; a library user can still put it in a setup). Every
+/// run stops at its first step with `RobotFailed` and the solver's message; the control
+/// law ran, the robot did not move.
+#[test]
+fn a_robot_error_stops_the_run_with_its_message() {
+    let mut v = paper_noise_free();
+    v["pbvs"]["include_truth"] = json!(true);
+    v["pbvs"]["solver"] = json!({ "damping": -1.0 });
+    let e = parse_err(&v);
+    assert_eq!(e.field, "pbvs.solver", "{e}");
+    assert!(e.to_string().contains("damping"), "{e}");
+    v["pbvs"]["solver"] = json!({ "damping": 1e-4 });
+    let s = parse(&v);
+    let mut setup = pbvs::setup(&s, s.pbvs.as_ref().unwrap(), "<test>").unwrap();
+    setup.solver.damping = -1.0;
+    let (lower, upper) = limits_of(&setup);
+    let mut c = Collect {
+        runs: Vec::new(),
+        current: None,
+        metrics: PbvsAccumulator::new(lower, upper),
+    };
+    let ends = pbvs::run(&s, &setup, &mut c).unwrap();
+    assert_eq!(ends.len(), 2);
+    for run in &c.runs {
+        let StopReason::RobotFailed { message } = &run.end.stop else {
+            panic!("{}: {:?}", run.name(), run.end.stop);
+        };
+        assert!(message.contains("damping must be finite and non-negative"), "{message}");
+        assert_eq!(run.steps.len(), 1);
+        let s0 = &run.steps[0];
+        assert!(s0.control.is_some() && s0.motion.is_none(), "{}", run.name());
+        assert_eq!(s0.q, setup.start.joint_positions());
+        assert_eq!(run.metrics.stop, format!("robot failed: {message}"));
+        let json = serde_json::to_value(&run.end.stop).unwrap();
+        assert_eq!(json["reason"], "robot-failed");
+    }
+}
+
+// ---------------------------------------------------------------- 11. the trace
+
+/// `--trace FILE.csv` of a PBVS experiment: the header names every column as
+/// `src/trace.rs` documents (typed out here), and every row holds the state of its step
+/// as the loop reported it: joint angles, the camera in the base frame, the true and
+/// estimated poses (RPY of eq. 1), the control error and the four twists, empty where
+/// the step has none (the truth run's estimate, the last step's motion).
+#[test]
+fn the_pbvs_trace_has_the_documented_columns_and_the_step_values() {
+    let mut v = scenario_value("paper_pbvs_epnp.json");
+    v["pbvs"]["include_truth"] = json!(true);
+    let s = parse(&v);
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("t.csv");
+    let mut options = vservo::app::RunOptions::new(Sink::Save(dir.path().join("t.rrd")));
+    options.trace = Some(trace.clone());
+    vservo::app::run_scenario_with(&s, &options).unwrap();
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut want: Vec<String> = ["run", "step", "time", "q1", "q2", "q3", "q4", "q5"]
+        .iter()
+        .chain(&[
+            "camera_x",
+            "camera_y",
+            "camera_z",
+            "camera_qx",
+            "camera_qy",
+            "camera_qz",
+            "camera_qw",
+        ])
+        .map(|c| c.to_string())
+        .collect();
+    for prefix in ["true", "est"] {
+        want.extend(["X", "Y", "Z", "roll", "pitch", "yaw"].map(|c| format!("{prefix}_{c}")));
+    }
+    want.extend(["tx", "ty", "tz", "rx", "ry", "rz"].map(|c| format!("error_{c}")));
+    for prefix in ["twist", "achieved", "residual", "limited"] {
+        want.extend(["vx", "vy", "vz", "wx", "wy", "wz"].map(|c| format!("{prefix}_{c}")));
+    }
+    assert_eq!(header, want);
+    let (_, runs) = simulate(&s);
+    let steps: Vec<(&str, &PbvsStep)> = runs
+        .iter()
+        .flat_map(|r| r.steps.iter().map(move |st| (r.name(), st)))
+        .collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), steps.len());
+    assert!(
+        runs.iter().any(|r| r.last().motion.is_none()),
+        "a run ends without a move"
+    );
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let close = |cell: &str, want: f64, what: &str| {
+        let got: f64 = cell.parse().unwrap_or_else(|e| panic!("{what}: `{cell}`: {e}"));
+        // 9 decimals are written
+        assert!((got - want).abs() <= 1e-9, "{what}: {got} against {want}");
+    };
+    let rpy = |p: &Pose| {
+        let t = p.translation.vector;
+        let [r, pi, y] = rpy_from_rotation(&p.rotation.to_rotation_matrix());
+        [t.x, t.y, t.z, r, pi, y]
+    };
+    for (row, (run, st)) in rows.iter().zip(&steps) {
+        let at = format!("{run} step {}", st.step);
+        assert_eq!(row.len(), header.len(), "{at}");
+        assert_eq!((row[0], row[1]), (*run, st.step.to_string().as_str()), "{at}");
+        close(row[col("time")], st.step as f64 * s.period, &at);
+        for j in 0..5 {
+            close(row[col(&format!("q{}", j + 1))], st.q[j], &format!("{at} q{}", j + 1));
+        }
+        let cam = st.base_from_camera;
+        let q = cam.rotation.quaternion();
+        let t = cam.translation.vector;
+        for (name, x) in [
+            "camera_x",
+            "camera_y",
+            "camera_z",
+            "camera_qx",
+            "camera_qy",
+            "camera_qz",
+            "camera_qw",
+        ]
+        .iter()
+        .zip([t.x, t.y, t.z, q.i, q.j, q.k, q.w])
+        {
+            close(row[col(name)], x, &format!("{at} {name}"));
+        }
+        let names = ["X", "Y", "Z", "roll", "pitch", "yaw"];
+        for (c, x) in names.iter().zip(rpy(&st.camera_from_target)) {
+            close(row[col(&format!("true_{c}"))], x, &format!("{at} true_{c}"));
+        }
+        match &st.estimate {
+            Some(e) => {
+                for (c, x) in names.iter().zip(rpy(&e.camera_from_target)) {
+                    close(row[col(&format!("est_{c}"))], x, &format!("{at} est_{c}"));
+                }
+            }
+            None => assert!(names.iter().all(|c| row[col(&format!("est_{c}"))].is_empty()), "{at}"),
+        }
+        assert_eq!(st.estimate.is_none(), *run == "truth", "{at}");
+        let ctl = st.control.as_ref().expect("the control law ran on every step");
+        for (c, x) in ["tx", "ty", "tz", "rx", "ry", "rz"].iter().zip(ctl.error.iter()) {
+            close(row[col(&format!("error_{c}"))], *x, &format!("{at} error_{c}"));
+        }
+        let twist_names = ["vx", "vy", "vz", "wx", "wy", "wz"];
+        match &st.motion {
+            Some(m) => {
+                for (prefix, tw) in [
+                    ("twist", &m.commanded_twist_base),
+                    ("achieved", &m.achieved_twist_base),
+                    ("residual", &m.least_squares_residual),
+                    ("limited", &m.limited_twist_base),
+                ] {
+                    for (c, x) in twist_names.iter().zip(tw.iter()) {
+                        close(row[col(&format!("{prefix}_{c}"))], *x, &format!("{at} {prefix}_{c}"));
+                    }
+                }
+            }
+            None => assert!(row[col("twist_vx")..].iter().all(|c| c.is_empty()), "{at}"),
+        }
+    }
 }
