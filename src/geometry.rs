@@ -200,27 +200,15 @@ mod tests {
     }
     use std::f64::consts::FRAC_PI_2;
 
-    /// Eq. (1) as printed in the paper, element by element, against Rz·Ry·Rx.
+    /// Eq. (1) is Rz(ø)·Ry(α)·Rx(φ): nalgebra's elementary rotations composed, an
+    /// independent route to the matrix. (The test this replaces compared the
+    /// implementation with the printed matrix typed in as the same expression, which
+    /// could not fail; the printed matrix at given angles, evaluated outside vservo, is
+    /// the next test.)
     #[test]
-    fn eq1_matrix_matches_the_printed_one() {
+    fn eq1_matrix_is_rz_ry_rx() {
         for &(ro, al, ph) in &[(0.3, -0.7, 1.1), (-2.0, 0.4, -0.2), (1.0, 1.2, 3.0)] {
-            let (cf, sf) = (f64::cos(ro), f64::sin(ro)); // ø (roll)
-            let (ca, sa) = (f64::cos(al), f64::sin(al)); // α (pitch)
-            let (cp, sp) = (f64::cos(ph), f64::sin(ph)); // φ (yaw)
-            let printed = Matrix3::new(
-                cf * ca,
-                cf * sa * sp - sf * cp,
-                cf * sa * cp + sf * sp,
-                sf * ca,
-                sf * sa * sp + cf * cp,
-                sf * sa * cp - cf * sp,
-                -sa,
-                ca * sp,
-                ca * cp,
-            );
             let r = rotation_from_rpy(ro, al, ph);
-            assert!((r.matrix() - printed).norm() < 1e-14);
-            // and it is Rz(ø)·Ry(α)·Rx(φ)
             let composed = Rotation3::from_axis_angle(&Vector3::z_axis(), ro)
                 * Rotation3::from_axis_angle(&Vector3::y_axis(), al)
                 * Rotation3::from_axis_angle(&Vector3::x_axis(), ph);

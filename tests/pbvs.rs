@@ -193,7 +193,7 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
                 "{at}: joints {:?} clamped, not stopped",
                 m.clamped
             );
-            check_residual(setup, run, s, m, &at);
+            check_residual(setup, run, s, run.steps.get(i + 1), m, &at);
         }
         // the controller's angles never leave the limits
         assert_eq!(s.controller_q.len(), lower.len(), "{at}");
@@ -269,15 +269,33 @@ fn svd_dls(j: &nalgebra::DMatrix<f64>, twist: &nalgebra::Vector6<f64>, damping: 
 
 /// The motion's residual is `ẋ − J·q̇` for the damped least-squares rates computed here
 /// independently, the achieved twist is `J·q̇` of the executed rates, and with nothing
-/// held, saturated or stopped `‖J·q̇ − ẋ‖` of the executed rates is the residual.
-fn check_residual(setup: &PbvsSetup, run: &Run, s: &PbvsStep, m: &vservo::robot::MotionReport, at: &str) {
+/// held, saturated or stopped `‖J·q̇ − ẋ‖` of the executed rates is the residual. For
+/// the free flyer, the achieved twist is the one recovered from the flange's motion to
+/// the next step (`Δp/T`, `log(R₁·R₀ᵀ)/T`), and the commanded one splits into achieved +
+/// residual + limited.
+fn check_residual(
+    setup: &PbvsSetup,
+    run: &Run,
+    s: &PbvsStep,
+    next: Option<&PbvsStep>,
+    m: &vservo::robot::MotionReport,
+    at: &str,
+) {
     let RobotModel::Arm(a) = &setup.start else {
-        assert_eq!(
-            m.least_squares_residual,
-            nalgebra::Vector6::zeros(),
-            "{at}: the free flyer executes all"
-        );
-        assert_eq!(m.achieved_twist_base, m.commanded_twist_base, "{at}");
+        if let Some(n) = next {
+            let dt = n.time - s.time;
+            let v = (n.base_from_flange.translation.vector - s.base_from_flange.translation.vector) / dt;
+            let w = (n.base_from_flange.rotation * s.base_from_flange.rotation.inverse()).scaled_axis() / dt;
+            let moved = nalgebra::Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+            let scale = 1.0 + moved.norm();
+            assert!(
+                (m.achieved_twist_base - moved).norm() <= 1e-9 * scale,
+                "{at}: the free flyer reports {} but moved by {moved}",
+                m.achieved_twist_base
+            );
+        }
+        let sum = m.achieved_twist_base + m.least_squares_residual + m.limited_twist_base;
+        assert!((sum - m.commanded_twist_base).norm() <= 1e-12, "{at}");
         return;
     };
     let arm = a.arm();

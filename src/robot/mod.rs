@@ -377,6 +377,7 @@ fn to_vec(v: &DVector<f64>) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
     use std::f64::consts::FRAC_PI_2;
 
     #[test]
@@ -472,14 +473,30 @@ mod tests {
         );
     }
 
+    /// The free flyer's report against what it did: the twist recovered from the pose
+    /// change over the step (`Δp/dt` and `log(R₁·R₀ᵀ)/dt`, exact for a twist held over
+    /// the step in the base frame), from a pose that is not the identity, is the
+    /// achieved twist of the report; with nothing unreachable or limited, the commanded
+    /// twist splits into achieved + residual + limited.
     #[test]
-    fn free_flyer_model_reports_the_commanded_twist() {
-        let mut m = RobotModel::FreeFlyer(FreeFlyer::new(Pose::identity()));
-        let tw = Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.2);
-        let r = m.apply_twist(&tw, 0.5, &JointRateSolver::default()).unwrap();
-        assert_eq!(r.achieved_twist_base, tw);
-        assert!((m.base_from_flange().translation.vector.x - 0.05).abs() < 1e-15);
-        assert!(m.joint_positions().is_empty());
+    fn free_flyer_model_reports_the_twist_it_executed() {
+        let start = Pose::new(Vector3::new(0.3, -0.2, 0.5), Vector3::new(0.4, -0.7, 1.1));
+        let mut m = RobotModel::FreeFlyer(FreeFlyer::new(start));
+        let tw = Vector6::new(0.1, -0.05, 0.2, 0.3, -0.2, 0.4);
+        let dt = 0.5;
+        let before = m.base_from_flange();
+        let r = m.apply_twist(&tw, dt, &JointRateSolver::default()).unwrap();
+        let after = m.base_from_flange();
+        let v = (after.translation.vector - before.translation.vector) / dt;
+        let w = (after.rotation * before.rotation.inverse()).scaled_axis() / dt;
+        let executed = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+        assert!((executed - tw).norm() < 1e-12, "{executed} against {tw}");
+        assert!((r.achieved_twist_base - executed).norm() < 1e-12);
+        assert_eq!(r.commanded_twist_base, tw);
+        let sum = r.achieved_twist_base + r.least_squares_residual + r.limited_twist_base;
+        assert!((sum - r.commanded_twist_base).norm() < 1e-15);
+        assert!(m.joint_positions().is_empty() && r.joint_rates.is_empty());
         assert!(m.apply_twist(&tw, f64::NAN, &JointRateSolver::default()).is_err());
+        assert_eq!(m.base_from_flange(), after, "a refused step does not move");
     }
 }
