@@ -529,7 +529,7 @@ mod control_input_tests {
 mod tests {
     use super::*;
     use crate::camera::Camera;
-    use crate::geometry::{pose_from_vector, PoseVector};
+    use crate::geometry::{pose_distance, pose_from_vector, PoseVector};
     use crate::target::Target;
 
     /// The analytic Jacobian C of eq. (20) against central finite differences.
@@ -734,5 +734,93 @@ mod tests {
         );
         assert_eq!(ekf.estimate(&k, &object, &image), Err(EstimateError::BehindCamera));
         assert_eq!(ekf.state(), predicted.state(), "the prediction is kept");
+    }
+
+    /// A filter that has tracked a moving cube for a while (non-zero rates, a shrunk
+    /// covariance), a cube seen somewhere else, and the EPnP estimate of that frame.
+    fn tracked_filter_and_a_new_frame() -> (Ekf, Intrinsics, Vec<Point3<f64>>, Vec<Point2<f64>>, Pose) {
+        let k = Camera::default().intrinsics();
+        let cube = Target::cube(0.1).points3();
+        let mut ekf = Ekf::new(EkfParams::default(), 0.04);
+        for step in 0..30 {
+            let t = step as f64 * 0.04;
+            let truth = pose_from_vector(&PoseVector::new(
+                0.05 * t,
+                -0.02 * t,
+                0.6 + 0.1 * t,
+                0.2 * t,
+                0.1,
+                -0.3 * t,
+            ));
+            let image: Vec<Point2<f64>> = cube.iter().map(|p| k.project(&(truth * p))).collect();
+            ekf.estimate(&k, &cube, &image).unwrap();
+        }
+        let (x, _) = ekf.state().unwrap();
+        assert!(
+            [1, 3, 5, 7, 11].iter().all(|&i| x[i].abs() > 1e-3),
+            "the filter has rates: {x}"
+        );
+        let elsewhere = pose_from_vector(&PoseVector::new(-0.04, 0.03, 0.45, -0.5, 0.3, 0.8));
+        let image: Vec<Point2<f64>> = cube.iter().map(|p| k.project(&(elsewhere * p))).collect();
+        let epnp = Epnp::new().estimate(&k, &cube, &image).unwrap().camera_from_target;
+        (ekf, k, cube, image, epnp)
+    }
+
+    /// The state a fresh filter starts in from `pose`: the pose, zero rates, the
+    /// initial covariance.
+    fn fresh_state(pose: &Pose) -> (EkfState, EkfCovariance) {
+        let mut fresh = Ekf::new(EkfParams::default(), 0.04);
+        fresh.initialise(pose);
+        *fresh.state().unwrap()
+    }
+
+    /// Re-initialisation, both ways in: after `reset`, and when the prediction puts a
+    /// feature behind the camera (the update cannot linearise there). Either way the
+    /// filter restarts from the measurement: the estimate is the initialising
+    /// estimator's (EPnP) on that frame, with 0 iterations, and the state is a fresh
+    /// filter's from it (that pose, zero rates, the initial covariance) — not a filtered
+    /// step from the old state, which the same frame gives without the re-initialisation.
+    #[test]
+    fn re_initialisation_restarts_from_the_measurement() {
+        let (tracked, k, cube, image, epnp) = tracked_filter_and_a_new_frame();
+        // without re-initialisation the same frame is a filter step: not EPnP's pose
+        let mut carried_on = tracked.clone();
+        let step = carried_on.estimate(&k, &cube, &image).unwrap();
+        assert_eq!(step.iterations, 1);
+        assert!(pose_distance(&step.camera_from_target, &epnp).0 > 1e-3);
+        // reset
+        let mut reset = tracked.clone();
+        reset.camera_motion(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.2), 0.04);
+        reset.reset();
+        assert!(reset.state().is_none());
+        let e = reset.estimate(&k, &cube, &image).unwrap();
+        assert_eq!((e.camera_from_target, e.iterations), (epnp, 0));
+        assert_eq!(reset.state(), Some(&fresh_state(&epnp)));
+        // a motion told before the reset is forgotten: the next frame predicts from rest
+        let mut from_rest = Ekf::new(EkfParams::default(), 0.04);
+        from_rest.initialise(&epnp);
+        assert_eq!(
+            reset.estimate(&k, &cube, &image).unwrap(),
+            from_rest.estimate(&k, &cube, &image).unwrap()
+        );
+        // the prediction behind the camera: the tracked filter's state moved to z < 0
+        let mut diverged = tracked.clone();
+        let behind = pose_from_vector(&PoseVector::new(0.0, 0.0, -0.5, 0.0, 0.0, 0.0));
+        diverged.initialise(&behind);
+        let e = diverged.estimate(&k, &cube, &image).unwrap();
+        assert_eq!((e.camera_from_target, e.iterations), (epnp, 0));
+        assert_eq!(diverged.state(), Some(&fresh_state(&epnp)));
+        // and if the fresh estimate fails too, that is the error, and the state is empty
+        let mut lost = tracked;
+        lost.initialise(&behind);
+        let line: Vec<Point3<f64>> = (0..6).map(|i| Point3::new(0.02 * i as f64, 0.0, 0.0)).collect();
+        let line_image: Vec<Point2<f64>> = line.iter().map(|p| k.project(&(epnp * p))).collect();
+        assert_eq!(
+            lost.estimate(&k, &line, &line_image),
+            Err(EstimateError::Degenerate {
+                what: "the object points are collinear"
+            })
+        );
+        assert!(lost.state().is_none());
     }
 }
