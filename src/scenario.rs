@@ -114,7 +114,7 @@ impl PoseSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
-    /// `catalyst5t` (DESIGN.md's DH table and limits), `free-flyer` (executes any
+    /// `catalyst5t` (the DH table and limits of `docs/design.md`), `free-flyer` (executes any
     /// twist) or `dh` (your own table in `links`, limits in DH angles).
     pub model: RobotKind,
     /// With `dh`: the standard DH table (α, θ offset in degrees; a, d in metres).
@@ -135,7 +135,7 @@ pub struct RobotSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RobotKind {
-    /// The CRS Catalyst-5T of DESIGN.md.
+    /// The CRS Catalyst-5T of `docs/design.md`.
     Catalyst5t,
     /// A free-flying camera carrier.
     FreeFlyer,
@@ -189,7 +189,7 @@ pub struct ConfigurationSpec {
 pub struct PbvsSpec {
     /// The robot.
     pub robot: RobotSpec,
-    /// The camera on the flange, `flange_from_camera` (default: DESIGN.md's, 0.05 m along z).
+    /// The camera on the flange, `flange_from_camera` (default: that of `docs/design.md`, 0.05 m along z).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mount: Option<PoseSpec>,
     /// The target in the base frame, `base_from_target`.

@@ -80,8 +80,8 @@ fn planar_targets() -> [Vec<Point3<f64>>; 2] {
     [grid, square]
 }
 
-/// Every method on one noise-free image: exact to 1e-6 m and 1e-6 rad (DESIGN's
-/// reference values), the EKF also after an update on the same frame. Methods that
+/// Every method on one noise-free image: exact to 1e-6 m and 1e-6 rad (the reference
+/// figures of `docs/design.md`), the EKF also after an update on the same frame. Methods that
 /// refuse the target's shape (POSIT a plane, IPPE a 3-D one) must say so; posit-centroid
 /// is biased by design and only has to give a finite pose.
 fn assert_every_method_exact(k: &Intrinsics, object: &[Point3<f64>], truth: &Pose) -> Result<(), TestCaseError> {

@@ -1,5 +1,6 @@
 //! Closed-loop kinematic check of the paper's law on the Catalyst-5T with the true pose
-//! (no camera, no estimator): compare with `notes/performance.md` (median 68, max 76).
+//! (no camera, no estimator): compare with the reference PBVS
+//! of `docs/design.md`, "Reference figures" (median 68 steps, at most 76).
 //!
 //! Desired configuration q_d = (0, 80°, −100°, 20°, 0) in DH angles, i.e. CRS angles
 //! (0, 80°, −20°, 0, 0): well inside every limit, CRS4 = 0 so the tool and the camera

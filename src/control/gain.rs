@@ -41,7 +41,7 @@ pub enum Gain {
 }
 
 impl Default for Gain {
-    /// λ = 2 s⁻¹ (the reference runs of `notes/performance.md`).
+    /// λ = 2 s⁻¹ (the reference PBVS of `docs/design.md`, "Reference figures").
     fn default() -> Self {
         Gain::Constant(2.0)
     }

@@ -7,8 +7,8 @@
 //!
 //! 1. **Damped least squares** (Nakamura & Hanafusa 1986, Wampler 1986):
 //!    `ċ = (J_cᵀJ_c + μ²I)⁻¹ J_cᵀ ẋ`. [`JointRateSolver::damping`] *is* μ² (the number
-//!    added to the diagonal), default `1e-4` — the "damping 1e-4" of the reference runs in
-//!    `notes/performance.md`, μ = 0.01. For the 5-joint Catalyst and a 6-component task
+//!    added to the diagonal), default `1e-4` — the "damping μ² = 1e-4" of the reference PBVS in
+//!    `docs/design.md` ("Reference figures"), μ = 0.01. For the 5-joint Catalyst and a 6-component task
 //!    this is, for small μ, the least-squares projection of the commanded twist; near a
 //!    singularity it bounds the rates: `‖ċ‖ ≤ ‖ẋ‖ / (2μ)`.
 //! 2. **Holding at position limits**: a controller joint at a limit (within

@@ -8,7 +8,7 @@
 //! perspective projection of eq. (1)–(2). The paper's eq. (17) is garbled by text
 //! extraction; we use all visible points, with their target indices.
 //!
-//! Tuning (DESIGN.md): the paper's `r = 1000`, `q = 0.01` read as `R = r·I` (pixel²)
+//! Tuning (`docs/design.md`, "Estimators"): the paper's `r = 1000`, `q = 0.01` read as `R = r·I` (pixel²)
 //! and `Q = q·I` on all 12 states. Only `q/r` against the real pixel noise and the
 //! period matters; both are configurable.
 //!

@@ -1,7 +1,7 @@
 //! The only code that knows Rerun: it maps the simulation's plain per-step state to
 //! Rerun entities, and ships a blueprint so a file opens on a useful layout.
 //!
-//! Entity tree (DESIGN.md §4):
+//! Entity tree (`docs/design.md`, "Recordings"):
 //! - `world/…` the 3-D scene (robot base frame, or the target frame when there is no
 //!   robot): target, camera (Transform3D + Pinhole), estimated targets as ghosts, paths;
 //! - `world/camera/image/…` measured and reprojected 2-D features;

@@ -1,8 +1,8 @@
 //! The CRS Catalyst-5T arm: DH table, joint limits, speeds and the eye-in-hand mount.
 //!
 //! Table 1 of the paper (Abdelhameed et al. 2016) did not survive text extraction; the
-//! geometry is the CRS A255 controller's forward kinematics (DESIGN.md, "CRS Catalyst-5T
-//! kinematics"), standard DH:
+//! geometry is the CRS A255 controller's forward kinematics (`docs/design.md`, "The CRS
+//! Catalyst-5T"), standard DH:
 //!
 //! | joint | α | a (m) | d (m) | θ offset |
 //! |---|---|---|---|---|

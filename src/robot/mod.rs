@@ -4,7 +4,7 @@
 //!   forward kinematics and the geometric Jacobian of the paper's eq. (4)–(7).
 //! - [`limits`]: joint position and speed limits, checked in the *controller's* joint
 //!   angles, which a constant matrix maps from the DH angles.
-//! - [`catalyst5t`]: the CRS Catalyst-5T (DESIGN.md), its defaults in one place.
+//! - [`catalyst5t`]: the CRS Catalyst-5T (`docs/design.md`, "The CRS Catalyst-5T"), its defaults in one place.
 //! - [`free_flyer`]: a body that executes any 6-DOF twist (validation, as in ViSP's and
 //!   the Corke toolbox's simulators).
 //!
