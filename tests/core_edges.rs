@@ -86,3 +86,26 @@ fn posit_centroid_reads_the_centre_of_the_image_points_noise_free() {
         assert!(dt < 1.5e-3 && dr < 1e-9, "at ({x}, {y}, {z}): {dt} m, {dr} rad");
     }
 }
+
+#[test]
+fn the_interaction_choices_print_as_the_scenario_names_them() {
+    use vservo::control::features::Interaction;
+    let names: Vec<String> = [Interaction::Current, Interaction::Desired, Interaction::Mean]
+        .iter()
+        .map(|i| i.to_string())
+        .collect();
+    assert_eq!(names, ["current", "desired", "mean"]);
+    for n in &names {
+        assert_eq!(n.parse::<Interaction>().unwrap().to_string(), *n);
+    }
+}
+
+#[test]
+#[should_panic(expected = "joint configuration of length 4 for a 5-joint arm")]
+fn a_configuration_of_the_wrong_length_is_a_programming_error() {
+    // the checked entry point is `check_configuration` (an error); the kinematics
+    // assert the length, since a short slice would silently read past the arm
+    let arm = vservo::robot::catalyst5t::arm();
+    assert!(arm.check_configuration(&[0.0; 4]).is_err());
+    let _ = arm.base_from_flange(&[0.0; 4]);
+}

@@ -607,3 +607,44 @@ mod command {
         Scenario::from_json(&String::from_utf8_lossy(&out.stdout), "<trial>").unwrap();
     }
 }
+
+#[test]
+fn a_pose_sweep_reports_bias_and_rms_per_component() {
+    let s = sweep(&pose_sweep(
+        &["posit-centroid", "epnp-gn"],
+        &[0.0, 1.0],
+        json!({"count": 40, "distance_m": [0.3], "off_axis_deg": [25], "rotation_spread_deg": 30}),
+    ));
+    let (_, summary) = run(&s, None);
+    for c in pose_cells(&summary) {
+        let (bias, rms) = (c.bias.expect("bias with estimates"), c.rms.expect("rms with estimates"));
+        // the translation's RMS is the root of the components' mean squares
+        let t = c.rms_translation_mm.unwrap();
+        let from_components = (rms.x_mm.powi(2) + rms.y_mm.powi(2) + rms.z_mm.powi(2)).sqrt();
+        assert!(
+            (from_components - t).abs() <= 1e-9 * t + 1e-9,
+            "{:?}: {from_components} vs {t}",
+            c.key
+        );
+        for (b, r) in [
+            (bias.x_mm, rms.x_mm),
+            (bias.y_mm, rms.y_mm),
+            (bias.z_mm, rms.z_mm),
+            (bias.roll_deg, rms.roll_deg),
+        ] {
+            assert!(
+                b.abs() <= r * (1.0 + 1e-12) + 1e-15,
+                "{:?}: bias {b} above rms {r}",
+                c.key
+            );
+        }
+        if c.key.source.name() == "posit-centroid" && c.key.noise_px == 0.0 {
+            // noise-free, the centroid reading's error is its bias, along X off axis
+            // (4.5 mm at 0.3 m and 25°, the README's figure)
+            assert!(
+                bias.x_mm.abs() > 1.0 && (bias.x_mm.abs() - rms.x_mm).abs() < 0.05 * rms.x_mm,
+                "{bias:?} {rms:?}"
+            );
+        }
+    }
+}
