@@ -6,7 +6,7 @@
 //! on the smoke configuration (the grids' corners, a few trials each); the command-line
 //! tests need the binary.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use vservo::study::report::{self, CHECK_TOLERANCE};
 use vservo::study::{self, Verdict, VerdictConfig};
 
@@ -253,7 +253,7 @@ mod command_line {
     #[test]
     fn a_missing_document_or_block_is_one_line_and_exit_code_2_before_any_study() {
         let dir = tempfile::tempdir().unwrap();
-        let run = |doc: &Path| {
+        let run = |doc: &std::path::Path| {
             vservo()
                 .args(["verdict", "--check", "--quiet", "--out-dir"])
                 .arg(dir.path().join("out"))
