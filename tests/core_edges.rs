@@ -109,3 +109,12 @@ fn a_configuration_of_the_wrong_length_is_a_programming_error() {
     assert!(arm.check_configuration(&[0.0; 4]).is_err());
     let _ = arm.base_from_flange(&[0.0; 4]);
 }
+
+#[test]
+fn report_units_are_mm_for_the_translation_and_degrees_for_the_angles() {
+    use vservo::sim::metrics::{report_scale, COMPONENTS};
+    for (i, name) in COMPONENTS.iter().enumerate() {
+        let expected = if name.ends_with("_mm") { 1000.0 } else { 1f64.to_degrees() };
+        assert_eq!(report_scale(i), expected, "{name}");
+    }
+}
