@@ -82,7 +82,8 @@ pub(crate) fn cholesky_solve<const D: usize, const K: usize>(l: &[[f64; D]; D], 
 }
 
 /// Solve the symmetric positive definite system `A x = b` by an LDLᵀ factorisation
-/// (no square roots); `None` when a pivot is not positive.
+/// (no square roots); `None` when a pivot is not positive. Reads only the diagonal and
+/// the lower triangle of `a`.
 pub(crate) fn solve_spd<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
     let scale = (0..N).fold(0.0f64, |m, i| m.max(a[i][i].abs()));
     let mut inv_d = [0.0; N];

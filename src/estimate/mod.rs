@@ -377,6 +377,7 @@ const COINCIDENT: f64 = 1e-10;
 
 /// The centroid and principal axes of the object points (EPnP's control points, SQPnP's
 /// and IPPE's plane frame).
+#[derive(Debug, Clone)]
 pub(crate) struct PrincipalFrame {
     /// Centroid of the object points.
     pub centroid: Vector3<f64>,

@@ -39,50 +39,51 @@ fn orthonormalize<const D: usize>(x: &mut [[f64; 4]; D]) -> bool {
     for row in x.iter_mut() {
         row[0] *= inv;
     }
-    for c in 1..4 {
-        let mut before = 0.0;
-        let mut after = 0.0;
-        for pass in 0..2 {
-            // projections on the previous (orthonormal) columns, and d[c] = |x_c|²
-            let mut d = [0.0; 4];
-            for row in x.iter() {
-                let v = row[c];
-                for p in 0..4 {
-                    d[p] += row[p] * v;
-                }
-            }
-            let norm2 = d[c];
-            let mut removed = 0.0;
-            for p in 0..4 {
-                if p >= c {
-                    d[p] = 0.0;
-                }
-                removed += d[p] * d[p];
-            }
-            for row in x.iter_mut() {
-                let mut s = 0.0;
-                for p in 0..4 {
-                    s += d[p] * row[p];
-                }
-                row[c] -= s;
-            }
-            // Pythagoras: what is left after removing the projections
-            after = norm2 - removed;
-            if pass == 0 {
-                before = norm2;
-                // little was removed: one pass is enough ("twice is enough", Parlett)
-                if after >= 0.5 * norm2 {
-                    break;
-                }
+    orthonormalize_column::<D, 1>(x) && orthonormalize_column::<D, 2>(x) && orthonormalize_column::<D, 3>(x)
+}
+
+/// Column `C` of [`orthonormalize`], against the orthonormal columns before it (`C` a
+/// constant, so that the loops over those columns have fixed lengths).
+fn orthonormalize_column<const D: usize, const C: usize>(x: &mut [[f64; 4]; D]) -> bool {
+    let mut before = 0.0;
+    let mut after = 0.0;
+    for pass in 0..2 {
+        // projections on the previous (orthonormal) columns, and d[C] = |x_C|²
+        let mut d = [0.0; 4];
+        for row in x.iter() {
+            let v = row[C];
+            for p in 0..=C {
+                d[p] += row[p] * v;
             }
         }
-        if !(after > 1e-28 * before) {
-            return false;
+        let norm2 = d[C];
+        let mut removed = 0.0;
+        for p in 0..C {
+            removed += d[p] * d[p];
         }
-        let inv = 1.0 / after.sqrt();
         for row in x.iter_mut() {
-            row[c] *= inv;
+            let mut s = 0.0;
+            for p in 0..C {
+                s += d[p] * row[p];
+            }
+            row[C] -= s;
         }
+        // Pythagoras: what is left after removing the projections
+        after = norm2 - removed;
+        if pass == 0 {
+            before = norm2;
+            // little was removed: one pass is enough ("twice is enough", Parlett)
+            if after >= 0.5 * norm2 {
+                break;
+            }
+        }
+    }
+    if !(after > 1e-28 * before) {
+        return false;
+    }
+    let inv = 1.0 / after.sqrt();
+    for row in x.iter_mut() {
+        row[C] *= inv;
     }
     true
 }

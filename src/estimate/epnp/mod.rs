@@ -84,9 +84,14 @@ pub struct EpnpParams {
     pub refine: Refine,
 }
 
-/// The EPnP estimator (stateless).
+/// The EPnP estimator. Its only state is a cache: the principal frame (control points)
+/// of the last object points it saw, reused while they stay the same (a servo loop
+/// estimates the same target every frame); it changes no result.
 #[derive(Debug, Clone, Default)]
-pub struct Epnp;
+pub struct Epnp {
+    /// The last object points and their principal frame.
+    frame: Option<(Vec<Point3<f64>>, PrincipalFrame)>,
+}
 
 impl Epnp {
     /// A new estimator.
@@ -104,7 +109,31 @@ impl Epnp {
     /// assert!(dt < 1e-9 && dr < 1e-9);
     /// ```
     pub fn new() -> Self {
-        Epnp
+        Epnp::default()
+    }
+
+    /// The principal frame of `object_points`, from the cache when they are the ones of
+    /// the last call (compared bit for bit, so that even the sign of a zero is the same).
+    fn frame_of(&mut self, object_points: &[Point3<f64>]) -> Result<PrincipalFrame, EstimateError> {
+        if let Some((points, frame)) = &self.frame {
+            let same = points.len() == object_points.len()
+                && points.iter().zip(object_points).all(|(a, b)| {
+                    a.coords
+                        .iter()
+                        .zip(b.coords.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                });
+            if same {
+                return Ok(frame.clone());
+            }
+        }
+        let frame = principal_frame(object_points)?;
+        // reuse the buffer of the points: no allocation once it is large enough
+        let mut points = self.frame.take().map(|(p, _)| p).unwrap_or_default();
+        points.clear();
+        points.extend_from_slice(object_points);
+        self.frame = Some((points, frame.clone()));
+        Ok(frame)
     }
 }
 
@@ -123,7 +152,9 @@ impl PoseEstimator for Epnp {
         image_points: &[Point2<f64>],
     ) -> Result<PoseEstimate, EstimateError> {
         check_input(self.name(), MIN_POINTS, intrinsics, object_points, image_points)?;
-        let pose = epnp_pose(
+        let frame = self.frame_of(object_points)?;
+        let pose = epnp_pose_in(
+            &frame,
             intrinsics,
             object_points,
             image_points,
@@ -136,6 +167,7 @@ impl PoseEstimator for Epnp {
 
 /// EPnP proper, on checked input, with the given eigensolvers for the planar (9×9) and
 /// the general (12×12) case.
+#[cfg(test)]
 fn epnp_pose(
     k: &Intrinsics,
     object_points: &[Point3<f64>],
@@ -144,10 +176,22 @@ fn epnp_pose(
     eigen12: SmallestEigenvectors<12>,
 ) -> Result<Pose, EstimateError> {
     let frame = principal_frame(object_points)?;
+    epnp_pose_in(&frame, k, object_points, image_points, eigen9, eigen12)
+}
+
+/// [`epnp_pose`] with the principal frame of the object points given.
+fn epnp_pose_in(
+    frame: &PrincipalFrame,
+    k: &Intrinsics,
+    object_points: &[Point3<f64>],
+    image_points: &[Point2<f64>],
+    eigen9: SmallestEigenvectors<9>,
+    eigen12: SmallestEigenvectors<12>,
+) -> Result<Pose, EstimateError> {
     if frame.planar {
-        solve::<3, 9, 3, 3>(&frame, k, object_points, image_points, eigen9)
+        solve::<3, 9, 3, 3>(frame, k, object_points, image_points, eigen9)
     } else {
-        solve::<4, 12, 4, 6>(&frame, k, object_points, image_points, eigen12)
+        solve::<4, 12, 4, 6>(frame, k, object_points, image_points, eigen12)
     }
 }
 
@@ -401,8 +445,9 @@ fn refine_betas<const NB: usize, const NP: usize>(
                 quad += beta[kk] * gb;
             }
             let res = rho[p] - quad;
+            // the lower triangle: all that `solve_spd` reads
             for kk in 0..NB {
-                for ll in 0..NB {
+                for ll in 0..kk + 1 {
                     jtj[kk][ll] += row[kk] * row[ll];
                 }
                 jtr[kk] += row[kk] * res;
