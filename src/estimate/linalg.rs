@@ -118,55 +118,23 @@ pub(crate) fn solve_spd<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -
 }
 
 /// Eigenvalues (ascending) and eigenvectors (columns) of a symmetric 4×4 matrix by
-/// cyclic Jacobi rotations.
-pub(crate) fn jacobi4(a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
-    // in pairs of disjoint rotations, which the processor can overlap
-    jacobi(a, &[(0, 1), (2, 3), (0, 2), (1, 3), (0, 3), (1, 2)])
-}
-
-/// Cyclic Jacobi on a symmetric N×N matrix, rotating the given pairs in each sweep
-/// (Golub & Van Loan §8.5.3).
-fn jacobi<const N: usize>(mut a: [[f64; N]; N], pairs: &[(usize, usize)]) -> ([f64; N], [[f64; N]; N]) {
+/// cyclic Jacobi rotations (Golub & Van Loan §8.5.3).
+pub(crate) fn jacobi4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
+    const N: usize = 4;
     let mut v = [[0.0; N]; N];
     for i in 0..N {
         v[i][i] = 1.0;
     }
     let total: f64 = a.iter().flatten().map(|e| e * e).sum();
     for _ in 0..12 {
-        let mut rotated = false;
-        for &(p, q) in pairs {
-            let apq = a[p][q];
-            let diff = a[q][q] - a[p][p];
-            // a rotation by less than 1e-16 rad, or an entry at rounding level: skip
-            if apq.abs() <= 1e-16 * diff.abs() || apq * apq <= 1e-32 * total {
-                continue;
-            }
-            rotated = true;
-            // tan of the rotation angle, the root of t² + 2θt − 1 = 0 (θ = diff/2apq) of
-            // smaller magnitude, without forming θ
-            let t = 2.0 * apq * 1.0f64.copysign(diff) / (diff.abs() + (diff * diff + 4.0 * apq * apq).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            a[p][p] -= t * apq;
-            a[q][q] += t * apq;
-            a[p][q] = 0.0;
-            a[q][p] = 0.0;
-            for r in 0..N {
-                if r != p && r != q {
-                    let (arp, arq) = (a[r][p], a[r][q]);
-                    let (np, nq) = (c * arp - s * arq, s * arp + c * arq);
-                    a[r][p] = np;
-                    a[p][r] = np;
-                    a[r][q] = nq;
-                    a[q][r] = nq;
-                }
-            }
-            for row in v.iter_mut() {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
+        // in pairs of disjoint rotations, which the processor can overlap (the indices
+        // are constants, so that each rotation compiles to straight-line code)
+        let mut rotated = jacobi_rotation::<0, 1>(&mut a, &mut v, total);
+        rotated |= jacobi_rotation::<2, 3>(&mut a, &mut v, total);
+        rotated |= jacobi_rotation::<0, 2>(&mut a, &mut v, total);
+        rotated |= jacobi_rotation::<1, 3>(&mut a, &mut v, total);
+        rotated |= jacobi_rotation::<0, 3>(&mut a, &mut v, total);
+        rotated |= jacobi_rotation::<1, 2>(&mut a, &mut v, total);
         if !rotated {
             break;
         }
@@ -184,6 +152,44 @@ fn jacobi<const N: usize>(mut a: [[f64; N]; N], pairs: &[(usize, usize)]) -> ([f
         }
     }
     (values, v)
+}
+
+/// One Jacobi rotation of [`jacobi4`] in the plane (P, Q), applied to `a` and accumulated
+/// in `v`; false when it is skipped (`total`: the squared Frobenius norm of the input).
+#[inline(always)]
+fn jacobi_rotation<const P: usize, const Q: usize>(a: &mut [[f64; 4]; 4], v: &mut [[f64; 4]; 4], total: f64) -> bool {
+    let (p, q) = (P, Q);
+    let apq = a[p][q];
+    let diff = a[q][q] - a[p][p];
+    // a rotation by less than 1e-16 rad, or an entry at rounding level: skip
+    if apq.abs() <= 1e-16 * diff.abs() || apq * apq <= 1e-32 * total {
+        return false;
+    }
+    // tan of the rotation angle, the root of t² + 2θt − 1 = 0 (θ = diff/2apq) of
+    // smaller magnitude, without forming θ
+    let t = 2.0 * apq * 1.0f64.copysign(diff) / (diff.abs() + (diff * diff + 4.0 * apq * apq).sqrt());
+    let c = 1.0 / (t * t + 1.0).sqrt();
+    let s = t * c;
+    a[p][p] -= t * apq;
+    a[q][q] += t * apq;
+    a[p][q] = 0.0;
+    a[q][p] = 0.0;
+    for r in 0..4 {
+        if r != p && r != q {
+            let (arp, arq) = (a[r][p], a[r][q]);
+            let (np, nq) = (c * arp - s * arq, s * arp + c * arq);
+            a[r][p] = np;
+            a[p][r] = np;
+            a[r][q] = nq;
+            a[q][r] = nq;
+        }
+    }
+    for row in v.iter_mut() {
+        let (vp, vq) = (row[p], row[q]);
+        row[p] = c * vp - s * vq;
+        row[q] = s * vp + c * vq;
+    }
+    true
 }
 
 /// Least-squares solution of `A s = b` (R ≥ C) from the normal equations, for the small

@@ -92,16 +92,28 @@ fn orthonormalize_column<const D: usize, const C: usize>(x: &mut [[f64; 4]; D]) 
 /// Ritz vectors (ascending Ritz values) and returns the values and the residual norms
 /// `|A x_k − θ_k x_k|`.
 pub(super) fn rayleigh_ritz<const D: usize>(a: &[[f64; D]; D], x: &mut [[f64; 4]; D]) -> ([f64; 4], [f64; 4]) {
+    // A x, skipping the entries that couple an x with a y coordinate: exact zeros in
+    // EPnP's MᵀM (see [`BlockFactor`]), whose products would add nothing to the sums
+    // (the sums run over the columns in ascending order, as a plain product's would)
     let mut ax = [[0.0; 4]; D];
-    for i in 0..D {
-        let mut s = [0.0; 4];
-        for j in 0..D {
-            let f = a[i][j];
+    for r in 0..D / 3 {
+        let (ix, iy, iz) = (3 * r, 3 * r + 1, 3 * r + 2);
+        let (mut sx, mut sy, mut sz) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        for l in 0..D / 3 {
+            let (jx, jy, jz) = (3 * l, 3 * l + 1, 3 * l + 2);
             for c in 0..4 {
-                s[c] += f * x[j][c];
+                sx[c] += a[ix][jx] * x[jx][c];
+                sz[c] += a[iz][jx] * x[jx][c];
+                sy[c] += a[iy][jy] * x[jy][c];
+                sz[c] += a[iz][jy] * x[jy][c];
+                sx[c] += a[ix][jz] * x[jz][c];
+                sy[c] += a[iy][jz] * x[jz][c];
+                sz[c] += a[iz][jz] * x[jz][c];
             }
         }
-        ax[i] = s;
+        ax[ix] = sx;
+        ax[iy] = sy;
+        ax[iz] = sz;
     }
     let mut b = [[0.0; 4]; 4];
     for i in 0..D {
