@@ -102,14 +102,14 @@ pub fn damped_least_squares(
     if m == 0 {
         return Ok(DVector::zeros(0));
     }
-    let jt = j.transpose();
-    let mut a: DMatrix<f64> = &jt * j;
+    // JᵀJ + λI and Jᵀ·twist without forming Jᵀ (each sum over the 6 rows in order)
+    let mut a = DMatrix::from_fn(m, m, |r, c| (0..6).fold(0.0, |s, k| s + j[(k, r)] * j[(k, c)]));
     for i in 0..m {
         a[(i, i)] += damping;
     }
-    let b: DVector<f64> = &jt * twist;
+    let mut x = DVector::from_fn(m, |r, _| (0..6).fold(0.0, |s, k| s + j[(k, r)] * twist[k]));
     if let Some(ch) = a.cholesky() {
-        let x = ch.solve(&b);
+        ch.solve_mut(&mut x);
         if x.iter().all(|v| v.is_finite()) {
             return Ok(x);
         }
@@ -135,6 +135,12 @@ pub fn damped_least_squares(
     } else {
         Err(RobotError::SingularSolve)
     }
+}
+
+/// `J·ċ` as a fixed-size twist (each sum over the columns in ascending order, as
+/// nalgebra's product does, without its heap-allocated result).
+fn jacobian_times(j: &Matrix6xX<f64>, rates: &DVector<f64>) -> Vector6<f64> {
+    Vector6::from_fn(|r, _| (0..j.ncols()).fold(0.0, |s, k| s + j[(r, k)] * rates[k]))
 }
 
 impl JointRateSolver {
@@ -198,11 +204,11 @@ impl JointRateSolver {
         let mut rates = DVector::zeros(n);
         let mut least_squares_residual = None;
         loop {
-            let cols: Vec<usize> = (0..n).filter(|&j| free[j]).collect();
-            if cols.len() == n {
+            if free.iter().all(|&f| f) {
                 // every joint free (the usual case): no copy of the Jacobian
                 rates = damped_least_squares(&jc, twist_base, self.damping)?;
             } else {
+                let cols: Vec<usize> = (0..n).filter(|&j| free[j]).collect();
                 let sub = Matrix6xX::from_fn(cols.len(), |r, k| jc[(r, cols[k])]);
                 let x = damped_least_squares(&sub, twist_base, self.damping)?;
                 rates.fill(0.0);
@@ -212,11 +218,14 @@ impl JointRateSolver {
             }
             // the first pass has every joint free: its residual is the arm's own
             if least_squares_residual.is_none() {
-                let r = twist_base - &jc * &rates;
-                least_squares_residual = Some(Vector6::from_column_slice(r.as_slice()));
+                least_squares_residual = Some(twist_base - jacobian_times(&jc, &rates));
             }
             let mut changed = false;
-            for &j in &cols {
+            // (the joints free in this pass: `free[j]` changes only for `j` itself)
+            for j in 0..n {
+                if !free[j] {
+                    continue;
+                }
                 let at_upper = c[j] >= limits.upper()[j] - tol && rates[j] > 0.0;
                 let at_lower = c[j] <= limits.lower()[j] + tol && rates[j] < 0.0;
                 if at_upper || at_lower {
@@ -264,7 +273,7 @@ impl JointRateSolver {
             }
         }
         let dh = limits.dh_from_controller() * &rates;
-        let achieved = &jc * &rates;
+        let achieved = jacobian_times(&jc, &rates);
         let least_squares_residual = least_squares_residual.unwrap_or(*twist_base);
         Ok(JointRates {
             controller: rates,
@@ -273,7 +282,7 @@ impl JointRateSolver {
             saturation_scale: scale,
             limit_scale,
             reaching_limit,
-            achieved_twist_base: Vector6::from_column_slice(achieved.as_slice()),
+            achieved_twist_base: achieved,
             least_squares_residual,
             controller_jacobian: jc,
         })

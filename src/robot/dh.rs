@@ -177,19 +177,20 @@ impl SerialArm {
     pub fn flange_and_jacobian(&self, q: &[f64]) -> (Pose, Matrix6xX<f64>) {
         self.assert_len(q);
         let n = self.dof();
-        // axes and origins of frames 0..n-1 (joint i+1 turns about z of frame i)
-        let mut axes: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::with_capacity(n);
+        // axes and origins of frames 0..n-1 (joint i+1 turns about z of frame i), kept
+        // in the Jacobian's columns (axis below, origin above) until the flange is known
+        let mut j = Matrix6xX::zeros(n);
         let mut t = Pose::identity();
-        for (link, &qi) in self.links.iter().zip(q) {
-            axes.push((t.rotation * Vector3::z(), t.translation.vector));
+        for (i, (link, &qi)) in self.links.iter().zip(q).enumerate() {
+            j.fixed_view_mut::<3, 1>(0, i).copy_from(&t.translation.vector);
+            j.fixed_view_mut::<3, 1>(3, i).copy_from(&(t.rotation * Vector3::z()));
             t *= link.transform(qi);
         }
         let o_n = t.translation.vector;
-        let mut j = Matrix6xX::zeros(n);
-        for (i, (z, o)) in axes.iter().enumerate() {
-            let lin = z.cross(&(o_n - o));
-            j.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
-            j.fixed_view_mut::<3, 1>(3, i).copy_from(z);
+        for i in 0..n {
+            let o: Vector3<f64> = j.fixed_view::<3, 1>(0, i).into_owned();
+            let z: Vector3<f64> = j.fixed_view::<3, 1>(3, i).into_owned();
+            j.fixed_view_mut::<3, 1>(0, i).copy_from(&z.cross(&(o_n - o)));
         }
         (t, j)
     }

@@ -8,7 +8,7 @@
 //! are checked in controller angles. For a generic arm `C = I`.
 
 use super::RobotError;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 /// The serialised form of [`JointLimits`] (radians, rad/s), validated by
@@ -201,7 +201,11 @@ impl JointLimits {
 
 fn mul(m: &DMatrix<f64>, x: &[f64]) -> Vec<f64> {
     assert_eq!(x.len(), m.ncols(), "joint vector of the wrong length");
-    (m * DVector::from_column_slice(x)).iter().copied().collect()
+    // (one allocation, the result; the sums run over the columns in ascending order,
+    // as nalgebra's product does)
+    (0..m.nrows())
+        .map(|i| x.iter().enumerate().fold(0.0, |s, (j, &xj)| s + m[(i, j)] * xj))
+        .collect()
 }
 
 /// Inverse of a square matrix, or an error when it is (numerically) singular.
