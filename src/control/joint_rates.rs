@@ -163,7 +163,7 @@ impl JointRateSolver {
     /// (`[v; ω]` of the flange origin, base frame): steps 1–3 of the module
     /// documentation, without a step length (no stop at a limit).
     pub fn solve(&self, arm: &SerialArm, q: &[f64], twist_base: &Vector6<f64>) -> Result<JointRates, RobotError> {
-        self.solve_inner(arm, q, twist_base, None)
+        self.solve_inner(arm, q, twist_base, None, None)
     }
 
     /// [`solve`](Self::solve) for a step of `dt` seconds: also scales the rates so that
@@ -178,7 +178,23 @@ impl JointRateSolver {
         if !dt.is_finite() || dt < 0.0 {
             return Err(RobotError::InvalidTimeStep(dt));
         }
-        self.solve_inner(arm, q, twist_base, Some(dt))
+        self.solve_inner(arm, q, twist_base, Some(dt), None)
+    }
+
+    /// [`solve_step`](Self::solve_step) with the arm's DH Jacobian at `q` already
+    /// computed (an [`ArmRobot`](crate::robot::ArmRobot) keeps it for its configuration).
+    pub(crate) fn solve_step_with_jacobian(
+        &self,
+        arm: &SerialArm,
+        q: &[f64],
+        jacobian: &Matrix6xX<f64>,
+        twist_base: &Vector6<f64>,
+        dt: f64,
+    ) -> Result<JointRates, RobotError> {
+        if !dt.is_finite() || dt < 0.0 {
+            return Err(RobotError::InvalidTimeStep(dt));
+        }
+        self.solve_inner(arm, q, twist_base, Some(dt), Some(jacobian))
     }
 
     fn solve_inner(
@@ -187,6 +203,7 @@ impl JointRateSolver {
         q: &[f64],
         twist_base: &Vector6<f64>,
         dt: Option<f64>,
+        jacobian: Option<&Matrix6xX<f64>>,
     ) -> Result<JointRates, RobotError> {
         self.validate()?;
         arm.check_configuration(q)?;
@@ -198,10 +215,15 @@ impl JointRateSolver {
         let limits = arm.limits();
         let n = arm.dof();
         let c = limits.controller_angles(q);
-        let jc = arm.controller_jacobian(q);
+        let jc = match jacobian {
+            // the same product as `controller_jacobian`'s
+            Some(j) => j * arm.limits().dh_from_controller(),
+            None => arm.controller_jacobian(q),
+        };
         let tol = self.limit_tolerance;
         let mut free = vec![true; n];
-        let mut rates = DVector::zeros(n);
+        // (set by the first pass, which has every joint free)
+        let mut rates = DVector::zeros(0);
         let mut least_squares_residual = None;
         loop {
             if free.iter().all(|&f| f) {

@@ -153,6 +153,20 @@ impl JointLimits {
         mul(&self.dh_from_controller, c)
     }
 
+    /// [`dh_angles`](Self::dh_angles) into `q`, whose buffer is reused.
+    ///
+    /// # Panics
+    /// If `c.len() != dof()`.
+    pub fn dh_angles_into(&self, c: &[f64], q: &mut Vec<f64>) {
+        assert_eq!(
+            c.len(),
+            self.dh_from_controller.ncols(),
+            "joint vector of the wrong length"
+        );
+        q.clear();
+        q.extend((0..self.dh_from_controller.nrows()).map(|i| dot_row(&self.dh_from_controller, i, c)));
+    }
+
     /// The controller joints (0-based, ascending) whose angle is outside
     /// `[lower − tol, upper + tol]` at the DH configuration `q`.
     ///
@@ -179,23 +193,24 @@ impl JointLimits {
 
     /// Controller angles clamped to the limits, and the joints that were clamped.
     pub fn clamp_controller(&self, c: &[f64]) -> (Vec<f64>, Vec<usize>) {
-        let mut clamped = Vec::new();
-        let out = c
-            .iter()
-            .enumerate()
-            .map(|(j, &x)| {
-                if x > self.upper[j] {
-                    clamped.push(j);
-                    self.upper[j]
-                } else if x < self.lower[j] {
-                    clamped.push(j);
-                    self.lower[j]
-                } else {
-                    x
-                }
-            })
-            .collect();
+        let mut out = c.to_vec();
+        let clamped = self.clamp_controller_in_place(&mut out);
         (out, clamped)
+    }
+
+    /// [`clamp_controller`](Self::clamp_controller) in place; returns the joints clamped.
+    pub fn clamp_controller_in_place(&self, c: &mut [f64]) -> Vec<usize> {
+        let mut clamped = Vec::new();
+        for (j, x) in c.iter_mut().enumerate() {
+            if *x > self.upper[j] {
+                clamped.push(j);
+                *x = self.upper[j];
+            } else if *x < self.lower[j] {
+                clamped.push(j);
+                *x = self.lower[j];
+            }
+        }
+        clamped
     }
 }
 
@@ -203,9 +218,12 @@ fn mul(m: &DMatrix<f64>, x: &[f64]) -> Vec<f64> {
     assert_eq!(x.len(), m.ncols(), "joint vector of the wrong length");
     // (one allocation, the result; the sums run over the columns in ascending order,
     // as nalgebra's product does)
-    (0..m.nrows())
-        .map(|i| x.iter().enumerate().fold(0.0, |s, (j, &xj)| s + m[(i, j)] * xj))
-        .collect()
+    (0..m.nrows()).map(|i| dot_row(m, i, x)).collect()
+}
+
+/// Row `i` of `m` times `x`, summed over the columns in ascending order.
+fn dot_row(m: &DMatrix<f64>, i: usize, x: &[f64]) -> f64 {
+    x.iter().enumerate().fold(0.0, |s, (j, &xj)| s + m[(i, j)] * xj)
 }
 
 /// Inverse of a square matrix, or an error when it is (numerically) singular.

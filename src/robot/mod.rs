@@ -30,7 +30,7 @@ pub use limits::{JointLimits, JointLimitsSpec};
 
 use crate::control::JointRateSolver;
 use crate::geometry::Pose;
-use nalgebra::{DVector, Vector6};
+use nalgebra::{DVector, Matrix6xX, Vector6};
 
 /// Tolerance (rad) used when checking a configuration against its limits: the round
 /// trip DH ↔ controller angles costs a few ulps, which must not count as a violation.
@@ -118,6 +118,10 @@ pub struct ArmRobot {
     arm: SerialArm,
     q: Vec<f64>,
     c: Vec<f64>,
+    /// The flange pose and the DH Jacobian at `q`, from one pass of forward kinematics
+    /// each time `q` changes (a servo step reads both: no second pass).
+    flange: Pose,
+    jacobian: Matrix6xX<f64>,
 }
 
 impl ArmRobot {
@@ -145,7 +149,14 @@ impl ArmRobot {
         // snap the few-ulp overshoots onto the limit
         let c = limits.clamp_controller(&c).0;
         let q = limits.dh_angles(&c);
-        Ok(Self { arm, q, c })
+        let (flange, jacobian) = arm.flange_and_jacobian(&q);
+        Ok(Self {
+            arm,
+            q,
+            c,
+            flange,
+            jacobian,
+        })
     }
 
     /// The arm model.
@@ -163,9 +174,9 @@ impl ArmRobot {
         &self.c
     }
 
-    /// The flange pose in the base frame, by forward kinematics.
+    /// The flange pose in the base frame (forward kinematics, done when `q` last changed).
     pub fn base_from_flange(&self) -> Pose {
-        self.arm.base_from_flange(&self.q)
+        self.flange
     }
 
     /// Every link frame in the base frame (index 0 is the base, `n` the flange).
@@ -204,7 +215,11 @@ impl ArmRobot {
             return Err(RobotError::NonFinite { what: "joint rates" });
         }
         let limits = self.arm.limits();
-        let mut next: Vec<f64> = self.c.iter().zip(c_dot).map(|(c, v)| c + v * dt).collect();
+        // the new angles in the old ones' buffer
+        let mut next = std::mem::take(&mut self.c);
+        for (c, v) in next.iter_mut().zip(c_dot) {
+            *c += v * dt;
+        }
         let n = next.len();
         for &j in arriving.iter().filter(|&&j| j < n) {
             if c_dot[j] > 0.0 {
@@ -213,9 +228,10 @@ impl ArmRobot {
                 next[j] = limits.lower()[j];
             }
         }
-        let (c, clamped) = limits.clamp_controller(&next);
-        self.q = limits.dh_angles(&c);
-        self.c = c;
+        let clamped = limits.clamp_controller_in_place(&mut next);
+        limits.dh_angles_into(&next, &mut self.q);
+        self.c = next;
+        (self.flange, self.jacobian) = self.arm.flange_and_jacobian(&self.q);
         Ok(clamped)
     }
 }
@@ -333,7 +349,7 @@ impl RobotModel {
                 })
             }
             RobotModel::Arm(a) => {
-                let rates = solver.solve_step(a.arm(), a.q(), twist_base, dt)?;
+                let rates = solver.solve_step_with_jacobian(a.arm(), a.q(), &a.jacobian, twist_base, dt)?;
                 let before = a.c.clone();
                 let clamped = a.integrate_onto_limits(rates.controller.as_slice(), dt, &rates.reaching_limit)?;
                 // the rates actually executed: as solved, but for the joints put onto a
