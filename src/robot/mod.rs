@@ -279,6 +279,9 @@ pub struct MotionReport {
 }
 
 /// Either kind of robot the simulation loop can drive.
+// (the arm, with its kinematics kept, is some 300 bytes against the free flyer's 56; a
+// loop holds one robot, so boxing it would only add an indirection to every step)
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum RobotModel {
     /// A serial arm (e.g. the Catalyst-5T) moved by joint rates.
