@@ -114,7 +114,11 @@ fn a_configuration_of_the_wrong_length_is_a_programming_error() {
 fn report_units_are_mm_for_the_translation_and_degrees_for_the_angles() {
     use vservo::sim::metrics::{report_scale, COMPONENTS};
     for (i, name) in COMPONENTS.iter().enumerate() {
-        let expected = if name.ends_with("_mm") { 1000.0 } else { 1f64.to_degrees() };
+        let expected = if name.ends_with("_mm") {
+            1000.0
+        } else {
+            1f64.to_degrees()
+        };
         assert_eq!(report_scale(i), expected, "{name}");
     }
 }

@@ -2,15 +2,21 @@
 //! exact exponential decay with the true pose on a free flyer, convergence of the
 //! Catalyst-5T from random starts with every estimator, joint limits, feature loss,
 //! determinism, the paper's recordings read back, and scenario errors that name the field.
+//! The tests that record or read back a recording need the `record` feature; the others
+//! test the simulation core alone (and run in `scripts/mutants.sh`).
 
 use nalgebra::{Translation3, UnitQuaternion};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+#[cfg(feature = "record")]
 use vservo::app::{run_scenario, RunMetrics};
 use vservo::geometry::{pose_distance, rpy_from_rotation, Pose};
+#[cfg(feature = "record")]
 use vservo::record::pbvs::{figure_entries, FIGURES};
+#[cfg(feature = "record")]
 use vservo::record::readback::read_recording;
+#[cfg(feature = "record")]
 use vservo::record::Sink;
 use vservo::robot::{catalyst5t, RobotModel};
 use vservo::scenario::{Scenario, ScenarioError};
@@ -344,6 +350,7 @@ fn pose_spec(p: &Pose) -> Value {
     })
 }
 
+#[cfg(feature = "record")]
 fn deg(q: &[f64]) -> Vec<f64> {
     q.iter().map(|x| x.to_radians()).collect()
 }
@@ -745,6 +752,7 @@ fn joint_limits_hold_even_when_the_servo_pushes_against_them() {
 /// about the optical axis, the cube near the right edge. Servoing back, J5 turns the
 /// image through 90°, where the cube's corners, 480–630 px from the principal point, are
 /// above or below the 1024 px tall image: most of them leave.
+#[cfg(feature = "record")]
 fn feature_loss_scenario() -> Value {
     let arm = catalyst5t::arm();
     let q_desired = [0.0, 80.0, -100.0, 20.0, 0.0];
@@ -767,6 +775,7 @@ fn feature_loss_scenario() -> Value {
     v
 }
 
+#[cfg(feature = "record")]
 #[test]
 fn features_leaving_the_image_stop_the_run_cleanly() {
     let v = feature_loss_scenario();
@@ -923,6 +932,7 @@ fn same_scenario_and_seed_give_bitwise_identical_runs() {
 
 // ---------------------------------------------------------------- 6. paper recordings
 
+#[cfg(feature = "record")]
 #[test]
 fn paper_scenarios_converge_and_their_recordings_read_back() {
     let dir = tempfile::tempdir().unwrap();
@@ -1326,6 +1336,7 @@ fn ibvs_and_two_and_half_d_converge_on_the_free_flyer_from_twenty_random_starts(
     }
 }
 
+#[cfg(feature = "record")]
 #[test]
 fn a_turn_about_the_optical_axis_makes_ibvs_retreat_and_pbvs_features_wander() {
     let file = "compare_servo_laws_optical_axis.json";
@@ -1455,6 +1466,7 @@ fn the_ekf_told_the_camera_motion_tracks_better_with_and_without_latency() {
     assert!(m("ekf-lag5").rms_estimation_error_deg > m("ekf").rms_estimation_error_deg);
 }
 
+#[cfg(feature = "record")]
 #[test]
 fn ibvs_and_two_and_half_d_with_every_estimator_and_an_unusual_camera() {
     // fx ≠ fy (10 µm × 12 µm pixels) and an off-centre principal point; noise-free
@@ -1657,6 +1669,7 @@ fn a_robot_error_stops_the_run_with_its_message() {
 
 // ---------------------------------------------------------------- 11. the trace
 
+#[cfg(feature = "record")]
 /// `--trace FILE.csv` of a PBVS experiment: the header names every column as
 /// `src/trace.rs` documents (typed out here), and every row holds the state of its step
 /// as the loop reported it: joint angles, the camera in the base frame, the true and
