@@ -122,3 +122,45 @@ fn report_units_are_mm_for_the_translation_and_degrees_for_the_angles() {
         assert_eq!(report_scale(i), expected, "{name}");
     }
 }
+
+#[test]
+fn the_setup_counts_the_links_it_draws() {
+    let dir = env!("CARGO_MANIFEST_DIR");
+    let load =
+        |f: &str| vservo::scenario::Scenario::load(std::path::Path::new(&format!("{dir}/scenarios/{f}"))).unwrap();
+    let arm = load("paper_pbvs_epnp.json");
+    let setup = vservo::sim::pbvs::setup(&arm, arm.pbvs.as_ref().unwrap(), "paper_pbvs_epnp.json").unwrap();
+    assert_eq!(setup.link_count(), 5);
+}
+
+#[test]
+fn the_refinement_recovers_from_a_poor_start_by_raising_its_damping() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use vservo::estimate::refine::refine;
+    use vservo::estimate::LmParams;
+    use vservo::geometry::{pose_distance, pose_from_vector, PoseVector};
+    use vservo::target::Target;
+    let k = Camera::default().intrinsics();
+    let cube = Target::cube(0.1).points3();
+    let truth = pose_from_vector(&PoseVector::new(0.03, -0.02, 0.5, 0.3, -0.2, 0.25));
+    let image: Vec<_> = cube.iter().map(|p| k.project(&(truth * p))).collect();
+    // starts far enough (30 cm aside, 40 cm farther) that the first undamped steps
+    // overshoot and are rejected, so the damping must grow before a step is taken
+    // (measured: 7–13 iterations to 1e-12; stopping at the first rejection would leave
+    // the start's 0.5 m error)
+    for turn in [0.3, 0.5, 0.9] {
+        let axis = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -1.0, 0.2).normalize() * turn);
+        let start = Isometry3::from_parts(Translation3::new(0.3, -0.3, 0.4), axis) * truth;
+        let params = LmParams {
+            max_iterations: 100,
+            ..LmParams::default()
+        };
+        let r = refine(&k, &cube, &image, start, &params);
+        let (dt, dr) = pose_distance(&r.pose, &truth);
+        assert!(
+            dt < 1e-9 && dr < 1e-9,
+            "turn {turn} rad: {dt} m, {dr} rad after {} iterations",
+            r.iterations
+        );
+    }
+}
