@@ -164,3 +164,11 @@ fn the_refinement_recovers_from_a_poor_start_by_raising_its_damping() {
         );
     }
 }
+
+#[test]
+fn the_refinement_names_parse_as_the_command_line_gives_them() {
+    use vservo::estimate::Refine;
+    assert_eq!("none".parse::<Refine>().unwrap(), Refine::None);
+    assert_eq!("lm".parse::<Refine>().unwrap(), Refine::Lm);
+    assert!("gn".parse::<Refine>().is_err());
+}

@@ -437,6 +437,12 @@ fn invalid_sweep_files_name_the_field() {
     );
     assert_eq!(pose_field(&|v| v["starts"] = json!({"count": 3})), "starts");
     assert_eq!(pose_field(&|v| v["experiment"] = json!("pose")), "experiment");
+    // the replicates' bounds, 1 to MAX_REPLICATES, both ends
+    assert_eq!(pose_field(&|v| v["poses"]["count"] = json!(0)), "poses.count");
+    assert_eq!(
+        pose_field(&|v| v["poses"]["count"] = json!(sweep::spec::MAX_REPLICATES + 1)),
+        "poses.count"
+    );
     let mut v = pose.clone();
     v.as_object_mut().unwrap().remove("poses");
     assert_eq!(sweep_err(&v).field, "poses");
