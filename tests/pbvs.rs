@@ -243,6 +243,25 @@ fn check_invariants(setup: &PbvsSetup, run: &Run, lower: &[f64], upper: &[f64]) 
         assert!(bt == 0.0 && br < 1e-15, "{name}: the truth knows the desired pose");
     }
     assert_eq!(run.metrics.steps, run.steps.len());
+    // the metrics' counts of held, saturated and limit-stopped steps are the steps'
+    let count = |f: &dyn Fn(&vservo::robot::MotionReport) -> bool| {
+        run.steps.iter().filter(|s| s.motion.as_ref().is_some_and(f)).count()
+    };
+    assert_eq!(
+        run.metrics.steps_with_joint_held,
+        count(&|m| !m.held.is_empty()),
+        "{name}"
+    );
+    assert_eq!(
+        run.metrics.steps_saturated,
+        count(&|m| m.saturation_scale < 1.0),
+        "{name}"
+    );
+    assert_eq!(
+        run.metrics.steps_stopped_at_limit,
+        count(&|m| m.limit_scale < 1.0),
+        "{name}"
+    );
     assert!(
         run.metrics.max_limit_violation_deg <= 1e-9,
         "{name}: metrics report a violation"
@@ -1789,5 +1808,19 @@ fn the_pbvs_trace_has_the_documented_columns_and_the_step_values() {
             }
             None => assert!(row[col("twist_vx")..].iter().all(|c| c.is_empty()), "{at}"),
         }
+    }
+}
+
+/// A gain high enough that the commanded joint rates exceed the arm's speed limits: the
+/// rates are scaled down (direction kept), the steps counted as saturated in the metrics
+/// (the invariants check the count against the steps), and the loop still converges.
+#[test]
+fn a_high_gain_saturates_the_joint_speeds_and_still_converges() {
+    let mut v = paper_noise_free();
+    v["pbvs"]["gain"] = json!({ "constant": 40.0 });
+    let (_, runs) = simulate(&parse(&v));
+    for run in &runs {
+        assert!(run.metrics.steps_saturated > 0, "{}: never saturated", run.name());
+        assert_eq!(run.end.stop, StopReason::Converged, "{}", run.name());
     }
 }
