@@ -172,3 +172,29 @@ fn the_refinement_names_parse_as_the_command_line_gives_them() {
     assert_eq!("lm".parse::<Refine>().unwrap(), Refine::Lm);
     assert!("gn".parse::<Refine>().is_err());
 }
+
+#[test]
+fn ransac_keeps_as_inliers_the_points_within_its_threshold_in_pixels() {
+    use vservo::estimate::{make_estimator, EstimatorParams, Method};
+    use vservo::geometry::{pose_from_vector, PoseVector};
+    let k = Camera::default().intrinsics();
+    // 20 points of a 3-D cloud, noise-free but for one 3.5 px off (within the default
+    // 4 px threshold: an inlier) and one 30 px off (an outlier)
+    let object: Vec<Point3<f64>> = (0..20)
+        .map(|i| {
+            let t = i as f64;
+            Point3::new(0.06 * (1.3 * t).sin(), 0.05 * (0.7 * t).cos(), 0.04 * (2.1 * t).sin())
+        })
+        .collect();
+    let truth = pose_from_vector(&PoseVector::new(0.02, -0.01, 0.5, 0.2, -0.1, 0.3));
+    let mut image: Vec<_> = object.iter().map(|p| k.project(&(truth * p))).collect();
+    image[3].x += 3.5;
+    image[11].y -= 30.0;
+    let params = EstimatorParams::default();
+    assert_eq!(params.ransac.threshold_px, 4.0);
+    let mut est = make_estimator(Method::Ransac, &params, 0.04);
+    est.estimate(&k, &object, &image).unwrap();
+    let flags = est.inliers().unwrap().to_vec();
+    let expected: Vec<bool> = (0..20).map(|i| i != 11).collect();
+    assert_eq!(flags, expected);
+}

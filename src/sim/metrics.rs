@@ -518,6 +518,17 @@ mod tests {
     }
 
     #[test]
+    fn failures_are_counted_apart_from_the_estimates() {
+        let pose = Pose::identity();
+        let mut acc = ErrorAccumulator::default();
+        acc.add_failure();
+        acc.add(&pose, &pose, Some(1.0), 10);
+        acc.add_failure();
+        let m = acc.finish();
+        assert_eq!((m.estimates, m.failures), (1, 2));
+    }
+
+    #[test]
     fn limit_excess_is_the_distance_beyond_either_limit() {
         let (lo, hi) = (-1.0_f64, 2.0_f64);
         assert_eq!(limit_excess_deg(0.5, lo, hi), 0.0);
