@@ -570,6 +570,30 @@ mod tests {
     }
 
     #[test]
+    fn normal_least_squares_fits_an_overdetermined_system() {
+        // y = 2 − 3x + 0.5x², sampled at five points without noise: the exact coefficients
+        let rows: [[f64; 3]; 5] = std::array::from_fn(|i| {
+            let x = i as f64 - 1.5;
+            [1.0, x, x * x]
+        });
+        let rhs: [f64; 5] = std::array::from_fn(|i| 2.0 - 3.0 * rows[i][1] + 0.5 * rows[i][2]);
+        let s = normal_least_squares(&rows, &rhs).unwrap();
+        for (got, want) in s.iter().zip([2.0, -3.0, 0.5]) {
+            assert!((got - want).abs() < 1e-12, "{s:?}");
+        }
+        // with an inconsistent right-hand side, the residual is orthogonal to the columns
+        let mut noisy = rhs;
+        noisy[2] += 0.3;
+        let s = normal_least_squares(&rows, &noisy).unwrap();
+        for c in 0..3 {
+            let dot: f64 = (0..5)
+                .map(|i| rows[i][c] * (noisy[i] - (0..3).map(|k| rows[i][k] * s[k]).sum::<f64>()))
+                .sum();
+            assert!(dot.abs() < 1e-12, "column {c}: {dot}");
+        }
+    }
+
+    #[test]
     fn least_squares_solves_small_systems() {
         let rows = [[1.0, 2.0], [3.0, 4.0], [5.0, 7.0]];
         let s = [0.5, -1.5];
