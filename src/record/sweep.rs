@@ -235,21 +235,8 @@ fn style(
 
 /// Send one series (noise → value), skipping missing and non-finite values.
 fn send_series(rec: &RecordingStream, path: &str, points: &[(f64, Option<f64>)]) -> Result<(), RecordError> {
-    let (noise, values): (Vec<i64>, Vec<f64>) = points
-        .iter()
-        .filter_map(|&(n, v)| v.filter(|v| v.is_finite()).map(|v| (noise_mpx(n), v)))
-        .unzip();
-    if noise.is_empty() {
-        return Ok(());
-    }
-    rec.send_columns(
-        path,
-        [rerun::TimeColumn::new_sequence(NOISE_TIMELINE, noise)],
-        rerun::Scalars::new(values)
-            .columns_of_unit_batches()
-            .map_err(rerun::RecordingStreamError::from)?,
-    )?;
-    Ok(())
+    let points: Vec<(i64, Option<f64>)> = points.iter().map(|&(n, v)| (noise_mpx(n), v)).collect();
+    super::verdict::send(rec, path, NOISE_TIMELINE, &points)
 }
 
 /// A colour per noise level: from green (low noise) through yellow to red (high noise).

@@ -65,8 +65,9 @@ fn style(
 /// A series' points: the x axis' sequence value and the value, if any.
 type Series = Vec<(i64, Option<f64>)>;
 
-/// Send a series along `timeline`, skipping missing and non-finite values.
-fn send(
+/// Send a series along `timeline`, skipping missing and non-finite values (also the
+/// sweep's recording's).
+pub(super) fn send(
     rec: &RecordingStream,
     path: &str,
     timeline: &'static str,
