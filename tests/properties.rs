@@ -273,7 +273,9 @@ proptest! {
     /// every frame. (Measured on 2026-12-15 over 400 such cases of 20 frames: all seven
     /// solved each of the 839 clean frames; of the 6363 frames with two or more
     /// outliers, SQPnP failed 1117 (`BehindCamera`), RANSAC 3848 (`Degenerate`), POSIT
-    /// 131, EPnP 86, the EKF 14.)
+    /// 131, EPnP 86, the EKF 14. RANSAC's and SQPnP's failures, split by cause on 40 000
+    /// frames drawn this way, are in the README's outlier section: most have five or more
+    /// outliers among the 8 points, or σ above what the 4 px threshold admits.)
     #[test]
     fn noise_and_outliers_never_give_nan(
         sigma in 0.0..5.0f64, fraction in 0.0..1.0f64, offset in 0.0..500.0f64,

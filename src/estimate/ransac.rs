@@ -191,8 +191,7 @@ impl PoseEstimator for Ransac {
                 }
                 if best.is_none_or(|b| candidate.score < b.score) {
                     best = Some(candidate);
-                    let w = candidate.inliers as f64 / n as f64;
-                    needed = iterations_needed(p.confidence, w);
+                    needed = iterations_needed(p.confidence, candidate.inliers, n);
                 }
             }
         }
@@ -372,16 +371,22 @@ fn select(
         .unzip()
 }
 
-/// Samples needed to draw one all-inlier triple with probability `confidence` when a
-/// fraction `w` of the correspondences are inliers.
-fn iterations_needed(confidence: f64, w: f64) -> usize {
-    let all_inliers = w * w * w;
-    if all_inliers >= 1.0 {
-        return 1;
-    }
-    if !(all_inliers > 0.0) {
+/// Samples needed to draw one all-inlier triple with probability `confidence` when
+/// `inliers` of the `n` correspondences are inliers. A sample is 3 distinct
+/// correspondences, so it is all inliers with probability C(inliers, 3) / C(n, 3), not
+/// the usual w³ (w = inliers / n), which assumes draws with replacement and, for few
+/// points, stops too early: on the cube's 8 points with 4 inliers, w³ = 1/8 against the
+/// true 4/56, and RANSAC stopped after 52 samples where 94 were needed (it then missed the
+/// consensus in 3.9 % of frames, against the 0.1 % that `confidence` = 0.999 promises).
+fn iterations_needed(confidence: f64, inliers: usize, n: usize) -> usize {
+    if inliers < 3 || n < 3 {
         return usize::MAX;
     }
+    if inliers >= n {
+        return 1;
+    }
+    let (i, n) = (inliers as f64, n as f64);
+    let all_inliers = (i * (i - 1.0) * (i - 2.0)) / (n * (n - 1.0) * (n - 2.0));
     let k = (1.0 - confidence).ln() / (1.0 - all_inliers).ln();
     if k.is_finite() && k >= 0.0 {
         (k.ceil() as usize).max(1)
@@ -396,6 +401,7 @@ mod tests {
     use crate::camera::{Camera, PixelNoise};
     use crate::estimate::{make_estimator, EstimatorParams, Method, SqpnpParams};
     use crate::geometry::{pose_distance, pose_from_vector, PoseVector};
+    use nalgebra::Vector2;
     use std::f64::consts::PI;
 
     struct Case {
@@ -505,6 +511,36 @@ mod tests {
         assert!(inliers_lost <= 20, "{inliers_lost}");
     }
 
+    /// The final pose is the final estimator (SQPnP) and LM on the inliers within the
+    /// threshold: on 40 points with 1 px noise and 30 % outliers, RANSAC's pose equals
+    /// SQPnP + LM on the correspondences it reports as inliers, to 1e-9, in 290 of 300
+    /// trials measured (the flags come from the final pose, the fit from the best
+    /// hypothesis's: they differ when a point sits near the threshold). Fitting on the
+    /// points within 2.8 px (threshold + threshold for its square) leaves 209, within 1 px
+    /// none: the limit, 280, is the measured value less a margin of 10.
+    #[test]
+    fn the_final_pose_is_the_final_fit_on_the_inliers() {
+        let k = Camera::default().intrinsics();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let params = EstimatorParams {
+            sqpnp: SqpnpParams { refine: Refine::Lm },
+            ..EstimatorParams::default()
+        };
+        let mut same = 0;
+        for _ in 0..300 {
+            let c = case(&mut rng, 40, 3);
+            let mut r = ransac();
+            let est = r.estimate(&k, &c.object, &c.image).unwrap();
+            let (objects, images) = select(&c.object, &c.image, r.inliers().unwrap());
+            let fit = make_estimator(Method::Sqpnp, &params, 0.04)
+                .estimate(&k, &objects, &images)
+                .unwrap();
+            let (dt, dr) = pose_distance(&est.camera_from_target, &fit.camera_from_target);
+            same += usize::from(dt < 1e-9 && dr < 1e-9);
+        }
+        assert!(same >= 280, "{same} of 300");
+    }
+
     /// Without outliers and noise: exact, every correspondence an inlier, deterministic.
     #[test]
     fn noise_free_is_exact_and_deterministic() {
@@ -588,10 +624,53 @@ mod tests {
 
     #[test]
     fn iterations_needed_follows_the_formula() {
-        // w = 0.7, confidence 0.99: log(0.01)/log(1 − 0.343) = 10.96
-        assert_eq!(iterations_needed(0.99, 0.7), 11);
-        assert_eq!(iterations_needed(0.999, 1.0), 1);
-        assert_eq!(iterations_needed(0.999, 0.0), usize::MAX);
-        assert!(iterations_needed(0.999, 0.5) > iterations_needed(0.99, 0.5));
+        // 700 inliers of 1000, confidence 0.99: log(0.01) / log(1 − 0.3423) = 10.98
+        assert_eq!(iterations_needed(0.99, 700, 1000), 11);
+        // 4 inliers of 8: an all-inlier triple has probability 4/56, log(0.001) / log(52/56)
+        // = 93.2 (w³ = 1/8 would give 51.7)
+        assert_eq!(iterations_needed(0.999, 4, 8), 94);
+        assert_eq!(iterations_needed(0.999, 3, 8), 384);
+        assert_eq!(iterations_needed(0.999, 8, 8), 1);
+        assert_eq!(iterations_needed(0.999, 2, 8), usize::MAX);
+        assert!(iterations_needed(0.999, 5, 10) > iterations_needed(0.99, 5, 10));
+    }
+
+    /// The stopping rule as the estimator runs it: the cube's 8 corners, noise-free, `m` of
+    /// them displaced 50 px. RANSAC finds the 8 − m inliers and draws exactly the samples
+    /// that C(8 − m, 3) / C(8, 3) asks for at confidence 0.999: 8, 16, 36, 94 for m = 1…4
+    /// (w³ would stop at 7, 13, 25, 52, the last leaving a 2 % chance of missing the
+    /// consensus). Measured: all 200 frames of each m as stated.
+    #[test]
+    fn samples_drawn_on_the_cube_follow_the_stopping_rule() {
+        let k = Camera::default().intrinsics();
+        let object = crate::target::Target::cube(0.1).points3();
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for (m, needed) in [(1, 8), (2, 16), (3, 36), (4, 94)] {
+            for frame in 0..200 {
+                let truth = pose_from_vector(&PoseVector::new(
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.05..0.05),
+                    0.5,
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                ));
+                let mut image: Vec<Point2<f64>> = object.iter().map(|p| k.project(&(truth * p))).collect();
+                let mut order: Vec<usize> = (0..8).collect();
+                let mut outlier = [false; 8];
+                for i in 0..m {
+                    let j = rng.random_range(i..8);
+                    order.swap(i, j);
+                    let a: f64 = rng.random_range(-PI..PI);
+                    image[order[i]] += Vector2::new(50.0 * a.cos(), 50.0 * a.sin());
+                    outlier[order[i]] = true;
+                }
+                let mut r = ransac();
+                let est = r.estimate(&k, &object, &image).expect("the consensus is found");
+                let inliers: Vec<bool> = outlier.iter().map(|o| !o).collect();
+                assert_eq!(r.inliers(), Some(inliers.as_slice()), "m {m}, frame {frame}");
+                assert_eq!(est.iterations, needed, "m {m}, frame {frame}");
+            }
+        }
     }
 }
