@@ -56,6 +56,32 @@ fn shipped_scenarios_run_whole_under_the_fuzz_checks() {
     assert!(ran >= 10, "{ran} scenarios");
 }
 
+/// The fuzz target's work budget counts RANSAC's samples (a noise-and-outliers path with
+/// RANSAC at its iteration limit on every frame took 21 s of one input): the shipped
+/// scenario (8 points, 6 estimators and the truth, RANSAC up to 1000 samples: 8 056
+/// point-steps a frame) is cut from 251 frames to 24; at 10⁶ samples even one frame is over
+/// the budget, so RANSAC's limit is halved until a frame fits (15 625 samples), one frame.
+#[test]
+fn the_fuzz_budget_counts_ransac_samples() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/noise_outliers.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let shipped = Scenario::from_json(&text, "noise_outliers.json").unwrap();
+    assert_eq!(shipped.pose_estimation_steps(), 251);
+    assert_eq!(scenario_target::frame_cost(&shipped), 8 * (1 + 5 + 1001));
+    let cut = scenario_target::within_budget(&shipped);
+    assert_eq!(cut.pose_estimation_steps(), 24);
+    assert_eq!(cut.estimator_params.ransac.max_iterations, 1000);
+    assert!(cut.pose_estimation_steps() * scenario_target::frame_cost(&cut) <= scenario_target::WORK_BUDGET);
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["estimator_params"]["ransac"] = serde_json::json!({"max_iterations": 1_000_000});
+    let heavy = Scenario::from_json(&v.to_string(), "heavy.json").unwrap();
+    let cut = scenario_target::within_budget(&heavy);
+    assert_eq!(cut.estimator_params.ransac.max_iterations, 15_625);
+    assert_eq!(cut.pose_estimation_steps(), 1);
+    assert!(scenario_target::frame_cost(&cut) <= scenario_target::WORK_BUDGET);
+}
+
 #[test]
 fn estimator_crashes_replay_clean() {
     let all = inputs("estimators");

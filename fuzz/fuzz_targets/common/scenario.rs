@@ -7,7 +7,8 @@
 //! work budget: a valid scenario may ask for up to 10⁶ frames of 10⁴ points (the
 //! validation limits), seconds of work per input, which would starve the fuzzer; such
 //! scenarios run with their step count (or duration) cut to the budget, the rest of the
-//! loop unchanged.
+//! loop unchanged (RANSAC's samples count in the budget: see [`frame_cost`]).
+use vservo::estimate::Method;
 use vservo::geometry::pose_is_finite;
 use vservo::robot::RobotModel;
 use vservo::scenario::Scenario;
@@ -87,12 +88,32 @@ impl PbvsObserver for Checked {
     }
 }
 
-/// The scenario with its length cut so that it costs at most [`WORK_BUDGET`] point-steps.
+/// The worst-case work of one frame, in point-steps: every run (each estimator, and the
+/// run with the true pose) handles every point once, and RANSAC scores every point once
+/// per sample, up to `ransac.max_iterations` samples (up to 10⁶: counting RANSAC as one
+/// pass let a 40-point scenario at its iteration limit take 21 s).
+pub fn frame_cost(scenario: &Scenario) -> usize {
+    let points = scenario.target().points3().len().max(1);
+    let ransac = scenario.estimator_params.ransac.max_iterations;
+    let passes: usize = 1 + scenario
+        .estimators
+        .iter()
+        .map(|m| if *m == Method::Ransac { 1 + ransac } else { 1 })
+        .sum::<usize>()
+        .max(1);
+    points.saturating_mul(passes)
+}
+
+/// The scenario with its length cut so that it costs at most [`WORK_BUDGET`] point-steps
+/// (at least one frame). When a single frame would exceed it, RANSAC's iteration limit is
+/// lowered until the frame fits (or to one sample): the one place where the budget
+/// changes an estimator rather than the experiment's length.
 pub fn within_budget(scenario: &Scenario) -> Scenario {
     let mut s = scenario.clone();
-    let points = s.target().points3().len().max(1);
-    let runs = s.estimators.len().max(1) + 1;
-    let frames = WORK_BUDGET / (points * runs);
+    while frame_cost(&s) > WORK_BUDGET && s.estimator_params.ransac.max_iterations > 1 {
+        s.estimator_params.ransac.max_iterations /= 2;
+    }
+    let frames = WORK_BUDGET / frame_cost(&s);
     let too_long = s.pose_estimation_steps() > frames;
     let period = s.period;
     if let Some(pe) = s.pose_estimation.as_mut().filter(|_| too_long) {
