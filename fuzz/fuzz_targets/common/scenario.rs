@@ -15,7 +15,9 @@ use vservo::scenario::Scenario;
 use vservo::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep};
 use vservo::sim::pose_estimation;
 
-/// Point-steps (target points × frames × runs) one input may cost: ~10 ms of work.
+/// Point-steps (target points × frames × runs) one input may cost: up to about a second of
+/// work (an estimate costs 0.4–4 µs per point; the slowest input of the 2026-12-20
+/// campaign, 9 points, 7 estimators and 2 777 frames at σ = 200 px, took 0.7 s of CPU).
 pub const WORK_BUDGET: usize = 200_000;
 
 /// Limits' tolerance (rad): the loop stops joints exactly on their limits; the DH ↔
