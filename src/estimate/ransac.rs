@@ -376,8 +376,9 @@ fn select(
 /// correspondences, so it is all inliers with probability C(inliers, 3) / C(n, 3), not
 /// the usual w³ (w = inliers / n), which assumes draws with replacement and, for few
 /// points, stops too early: on the cube's 8 points with 4 inliers, w³ = 1/8 against the
-/// true 4/56, and RANSAC stopped after 52 samples where 94 were needed (it then missed the
-/// consensus in 3.9 % of frames, against the 0.1 % that `confidence` = 0.999 promises).
+/// true 4/56, and RANSAC stopped after 52 samples where 94 are needed (after 52, no
+/// all-inlier sample has been drawn with probability 2.1 %, not the 0.1 % that
+/// `confidence` = 0.999 asks for).
 fn iterations_needed(confidence: f64, inliers: usize, n: usize) -> usize {
     if inliers < 3 || n < 3 {
         return usize::MAX;
@@ -638,8 +639,9 @@ mod tests {
     /// The stopping rule as the estimator runs it: the cube's 8 corners, noise-free, `m` of
     /// them displaced 50 px. RANSAC finds the 8 − m inliers and draws exactly the samples
     /// that C(8 − m, 3) / C(8, 3) asks for at confidence 0.999: 8, 16, 36, 94 for m = 1…4
-    /// (w³ would stop at 7, 13, 25, 52, the last leaving a 2 % chance of missing the
-    /// consensus). Measured: all 200 frames of each m as stated.
+    /// (w³ would stop at 7, 13, 25, 52: after 52 samples with 4 inliers of 8, none was all
+    /// inliers with probability 2.1 %, not 0.1 %). Measured: all 200 frames of each m as
+    /// stated.
     #[test]
     fn samples_drawn_on_the_cube_follow_the_stopping_rule() {
         let k = Camera::default().intrinsics();
