@@ -460,6 +460,15 @@ mod tests {
         Ransac::new(RansacParams::default(), LmParams::default())
     }
 
+    /// SQPnP refined by LM: RANSAC's default final fit, run on its own.
+    fn sqpnp_lm() -> Box<dyn PoseEstimator> {
+        let params = EstimatorParams {
+            sqpnp: SqpnpParams { refine: Refine::Lm },
+            ..EstimatorParams::default()
+        };
+        make_estimator(Method::Sqpnp, &params, 0.04)
+    }
+
     /// The test: 40 points, 30 % outliers displaced 20–150 px, 1 px noise, 300
     /// trials. Against SQPnP + LM on the true inliers alone: RMS errors within 2× (measured
     /// 1.007× / 1.003×: once the inliers are found the final fit is the same); every outlier
@@ -469,10 +478,6 @@ mod tests {
     fn forty_points_with_thirty_percent_outliers() {
         let k = Camera::default().intrinsics();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let clean_params = EstimatorParams {
-            sqpnp: SqpnpParams { refine: Refine::Lm },
-            ..EstimatorParams::default()
-        };
         let trials = 300;
         let (mut ransac_sq, mut clean_sq) = ([0.0; 2], [0.0; 2]);
         let (mut all_rejected, mut inliers_lost, mut samples) = (0, 0, 0);
@@ -488,9 +493,7 @@ mod tests {
             }
             inliers_lost += flags.iter().zip(&c.outlier).filter(|(f, o)| !**f && !**o).count();
             let (objects, images) = select(&c.object, &c.image, &c.outlier.iter().map(|o| !o).collect::<Vec<_>>());
-            let clean = make_estimator(Method::Sqpnp, &clean_params, 0.04)
-                .estimate(&k, &objects, &images)
-                .unwrap();
+            let clean = sqpnp_lm().estimate(&k, &objects, &images).unwrap();
             for (acc, pose) in [
                 (&mut ransac_sq, &est.camera_from_target),
                 (&mut clean_sq, &clean.camera_from_target),
@@ -523,19 +526,13 @@ mod tests {
     fn the_final_pose_is_the_final_fit_on_the_inliers() {
         let k = Camera::default().intrinsics();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        let params = EstimatorParams {
-            sqpnp: SqpnpParams { refine: Refine::Lm },
-            ..EstimatorParams::default()
-        };
         let mut same = 0;
         for _ in 0..300 {
             let c = case(&mut rng, 40, 3);
             let mut r = ransac();
             let est = r.estimate(&k, &c.object, &c.image).unwrap();
             let (objects, images) = select(&c.object, &c.image, r.inliers().unwrap());
-            let fit = make_estimator(Method::Sqpnp, &params, 0.04)
-                .estimate(&k, &objects, &images)
-                .unwrap();
+            let fit = sqpnp_lm().estimate(&k, &objects, &images).unwrap();
             let (dt, dr) = pose_distance(&est.camera_from_target, &fit.camera_from_target);
             same += usize::from(dt < 1e-9 && dr < 1e-9);
         }
