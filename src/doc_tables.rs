@@ -1,5 +1,5 @@
-//! Generated blocks in Markdown documents: the tables of measured results in the README
-//! and in `docs/verdict.md` are written by a command between markers, so that they cannot
+//! Generated blocks in Markdown documents: the tables of measured results in the guide
+//! (`docs/*.md`, among them `docs/verdict.md`) are written by a command between markers, so that they cannot
 //! drift from what the code measures.
 //!
 //! A block is everything between `<!-- generated:NAME -->` and `<!-- /generated:NAME -->`
@@ -230,13 +230,28 @@ pub fn compare_block(
     expected: &str,
     relative: f64,
 ) -> Result<Vec<BlockDifference>, BlockError> {
+    compare_lines(text, name, expected, |a, b| lines_agree(a, b, relative))
+}
+
+/// Compare block `name` of `text` with `expected` line by line, as text (trailing spaces
+/// aside): for blocks generated from committed data, which give the same text every time.
+pub fn compare_block_exact(text: &str, name: &str, expected: &str) -> Result<Vec<BlockDifference>, BlockError> {
+    compare_lines(text, name, expected, |a, b| a.trim_end() == b.trim_end())
+}
+
+fn compare_lines(
+    text: &str,
+    name: &str,
+    expected: &str,
+    agree: impl Fn(&str, &str) -> bool,
+) -> Result<Vec<BlockDifference>, BlockError> {
     let found = block(text, name)?;
     let f: Vec<&str> = found.lines().collect();
     let e: Vec<&str> = expected.lines().collect();
     let mut diffs = Vec::new();
     for i in 0..f.len().max(e.len()) {
         let (a, b) = (f.get(i).copied().unwrap_or(""), e.get(i).copied().unwrap_or(""));
-        if !lines_agree(a, b, relative) {
+        if !agree(a, b) {
             diffs.push(BlockDifference {
                 block: name.into(),
                 line: i + 1,
@@ -310,6 +325,19 @@ mod tests {
         assert!(!lines_agree("| fig05_x |", "| fig06_x |", 0.0));
         assert!(!lines_agree("| 2.5d |", "| 2.6d |", 0.5));
         assert!(lines_agree("| J1 at 1.00° |", "| J1 at 1.01° |", 0.0));
+    }
+
+    #[test]
+    fn exact_comparison_takes_no_last_digit_slack() {
+        // within one unit of the last digit: the tolerant comparison accepts it, the exact one does not
+        let moved = DOC.replace("0.70", "0.71");
+        let expected = "| m | X mm |\n|---|---|\n| posit | 0.70 |\n";
+        assert!(compare_block(&moved, "errors", expected, 1e-6).unwrap().is_empty());
+        let diffs = compare_block_exact(&moved, "errors", expected).unwrap();
+        assert_eq!(diffs.len(), 1);
+        assert_eq!(diffs[0].line, 3);
+        assert!(compare_block_exact(DOC, "errors", expected).unwrap().is_empty());
+        assert!(compare_block_exact(DOC, "nothing", expected).is_err());
     }
 
     #[test]
