@@ -17,7 +17,7 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-pub mod readme;
+pub mod result_tables;
 pub mod sweep;
 pub mod verdict;
 

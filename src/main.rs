@@ -77,7 +77,7 @@ enum Command {
         /// or --serve, off when saving a file; 0 turns it off].
         #[arg(long, value_name = "FACTOR", num_args = 0..=1, default_missing_value = "1", value_parser = live::parse_factor)]
         realtime: Option<f64>,
-        /// Write a CSV trace, one row per step (columns in the README).
+        /// Write a CSV trace, one row per step (columns in docs/commands.md).
         #[arg(long, value_name = "FILE.csv")]
         trace: Option<PathBuf>,
         /// Override the scenario's seed.
@@ -150,7 +150,7 @@ enum Command {
     },
     /// Run the paper's scenarios (Figures 5–16) and write their recordings and report.json.
     #[command(
-        after_help = "Example:\n  vservo report            (writes recordings/*.rrd and recordings/report.json)\n  vservo report --out-dir /tmp/report\n  vservo report --readme README.md   (also rewrites the README's tables of results)"
+        after_help = "Example:\n  vservo report            (writes recordings/*.rrd and recordings/report.json)\n  vservo report --out-dir /tmp/report\n  vservo report --docs docs   (also rewrites the guide's tables of results)"
     )]
     Report {
         /// Where to write the recordings and report.json.
@@ -168,10 +168,11 @@ enum Command {
         /// Fail when the metrics differ from this committed report.json.
         #[arg(long, value_name = "REPORT_JSON")]
         compare: Option<PathBuf>,
-        /// Rewrite the tables of measured results in this README (between its
-        /// `<!-- generated:… -->` markers) from the report.
-        #[arg(long, value_name = "README_MD")]
-        readme: Option<PathBuf>,
+        /// Rewrite the tables of measured results in the guide's pages in this folder
+        /// (docs/paper.md, laws.md, estimators.md; between their `<!-- generated:… -->`
+        /// markers) from the report.
+        #[arg(long, value_name = "DIR")]
+        docs: Option<PathBuf>,
     },
     /// Repeat the closed loop (or the estimators alone) over a grid of estimators, laws,
     /// pixel noise, outliers and random starts; write trials.csv, summary.json and a
@@ -438,7 +439,7 @@ fn execute(command: Command) -> Result<(), AppError> {
             quiet,
             verify,
             compare,
-            readme,
+            docs,
         } => {
             let committed = match &compare {
                 Some(p) => {
@@ -509,17 +510,20 @@ fn execute(command: Command) -> Result<(), AppError> {
                     );
                 }
             }
-            if let Some(p) = &readme {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| AppError::Input(format!("{}: cannot read: {e}", p.display())))?;
+            if let Some(dir) = &docs {
                 let value = serde_json::to_value(&report).map_err(|e| AppError::Run(e.to_string()))?;
-                let new = app::readme::rewrite(&text, &value)
-                    .map_err(|e| AppError::Input(format!("{}: {e}", p.display())))?;
-                let changed = new != text;
-                app::write_if_changed(p, new.as_bytes())?;
-                if !quiet {
-                    let what = if changed { "rewrote" } else { "unchanged:" };
-                    println!("{what} the tables of measured results in {}", p.display());
+                for (page, _) in app::result_tables::DOCUMENTS {
+                    let p = dir.join(page);
+                    let text = std::fs::read_to_string(&p)
+                        .map_err(|e| AppError::Input(format!("{}: cannot read: {e}", p.display())))?;
+                    let new = app::result_tables::rewrite(page, &text, &value)
+                        .map_err(|e| AppError::Input(format!("{}: {e}", p.display())))?;
+                    let changed = new != text;
+                    app::write_if_changed(&p, new.as_bytes())?;
+                    if !quiet {
+                        let what = if changed { "rewrote" } else { "unchanged:" };
+                        println!("{what} the tables of measured results in {}", p.display());
+                    }
                 }
             }
             Ok(())

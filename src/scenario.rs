@@ -3,7 +3,7 @@
 //! A scenario fixes everything a run depends on: camera, target, pixel noise, frame
 //! period, seed, the estimators and their parameters, and one experiment section
 //! (`pose_estimation` for the paper's Figures 5–10). The same scenario and seed give
-//! the same numbers every time. The format is documented in the README.
+//! the same numbers every time. The format is documented in `docs/scenarios.md`.
 
 use crate::camera::{Camera, ImageNoise};
 use crate::estimate::{EstimatorParams, Method};

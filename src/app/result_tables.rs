@@ -1,11 +1,12 @@
-//! The README's tables of measured results, written from the report (`report.json`), so
+//! The guide's tables of measured results, written from the report (`report.json`), so
 //! that they cannot drift from what the code measures.
 //!
-//! `vservo report --readme README.md` rewrites the blocks between
-//! `<!-- generated:NAME -->` markers ([`crate::doc_tables`]); `tests/readme.rs` checks the
-//! committed README against the committed `recordings/report.json`, and CI checks that
-//! `report.json` is what the code produces (`vservo report --compare`). The chain is: code
-//! → `report.json` → README.
+//! The tables live in the guide's pages ([`DOCUMENTS`]: `docs/paper.md`, `docs/laws.md`,
+//! `docs/estimators.md`) between `<!-- generated:NAME -->` markers ([`crate::doc_tables`]).
+//! `vservo report --docs docs` rewrites them; `tests/result_tables.rs` checks the committed
+//! pages against the committed `recordings/report.json`, and CI checks that `report.json`
+//! is what the code produces (`vservo report --compare`). The chain is: code →
+//! `report.json` → the guide.
 //!
 //! The tables are built from the report as JSON (the value `report.json` holds), so the
 //! test needs no simulation.
@@ -13,26 +14,30 @@
 use crate::doc_tables::{self, BlockDifference};
 use serde_json::Value;
 
-/// The relative tolerance within which the README's numbers must match the report's
-/// (or one unit of the last printed digit, see [`doc_tables::lines_agree`]).
-pub const README_TOLERANCE: f64 = 1e-6;
-
-/// The README's generated blocks, in document order.
+/// The generated blocks, in document order.
 pub const BLOCKS: [&str; 5] = [
-    "readme-pose-estimation",
-    "readme-pbvs",
-    "readme-servo-laws",
-    "readme-ekf-control-input",
-    "readme-outliers",
+    "results-pose-estimation",
+    "results-pbvs",
+    "results-servo-laws",
+    "results-ekf-control-input",
+    "results-outliers",
+];
+
+/// The guide's pages that hold generated blocks (file names under `docs/`) and the blocks
+/// each holds.
+pub const DOCUMENTS: [(&str, &[&str]); 3] = [
+    ("paper.md", &["results-pose-estimation", "results-pbvs"]),
+    ("laws.md", &["results-servo-laws", "results-ekf-control-input"]),
+    ("estimators.md", &["results-outliers"]),
 ];
 
 /// Why the tables could not be built: the report lacks a run or a field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("report.json: {0}")]
-pub struct ReadmeError(pub String);
+pub struct TablesError(pub String);
 
-fn missing(what: impl std::fmt::Display) -> ReadmeError {
-    ReadmeError(format!("missing {what}"))
+fn missing(what: impl std::fmt::Display) -> TablesError {
+    TablesError(format!("missing {what}"))
 }
 
 /// The display name of an estimator or a run.
@@ -69,7 +74,7 @@ fn sig3(v: f64) -> String {
     }
 }
 
-fn run<'a>(report: &'a Value, scenario: &str) -> Result<&'a Value, ReadmeError> {
+fn run<'a>(report: &'a Value, scenario: &str) -> Result<&'a Value, TablesError> {
     report["runs"]
         .as_array()
         .and_then(|runs| runs.iter().find(|r| r["scenario"] == format!("scenarios/{scenario}")))
@@ -77,7 +82,7 @@ fn run<'a>(report: &'a Value, scenario: &str) -> Result<&'a Value, ReadmeError> 
         .ok_or_else(|| missing(format!("the run of scenarios/{scenario}")))
 }
 
-fn number(v: &Value, field: &str, context: &str) -> Result<f64, ReadmeError> {
+fn number(v: &Value, field: &str, context: &str) -> Result<f64, TablesError> {
     v[field]
         .as_f64()
         .ok_or_else(|| missing(format!("{context}: `{field}`")))
@@ -87,7 +92,7 @@ const COMPONENTS: [&str; 6] = ["x_mm", "y_mm", "z_mm", "roll_deg", "pitch_deg", 
 
 /// A table of RMS errors per component, one row per estimator, the smallest printed
 /// value of each column in bold.
-fn rms_table(report: &Value, scenario: &str, order: &[(&str, &str)], header: &str) -> Result<String, ReadmeError> {
+fn rms_table(report: &Value, scenario: &str, order: &[(&str, &str)], header: &str) -> Result<String, TablesError> {
     let estimators = &run(report, scenario)?["estimators"];
     let mut rows: Vec<(String, Vec<String>)> = Vec::new();
     for (name, label) in order {
@@ -123,7 +128,7 @@ fn rms_table(report: &Value, scenario: &str, order: &[(&str, &str)], header: &st
     Ok(out)
 }
 
-fn pose_estimation(report: &Value) -> Result<String, ReadmeError> {
+fn pose_estimation(report: &Value) -> Result<String, TablesError> {
     rms_table(
         report,
         "paper_pose_estimation.json",
@@ -140,7 +145,7 @@ fn pose_estimation(report: &Value) -> Result<String, ReadmeError> {
     )
 }
 
-fn outliers(report: &Value) -> Result<String, ReadmeError> {
+fn outliers(report: &Value) -> Result<String, TablesError> {
     rms_table(
         report,
         "noise_outliers.json",
@@ -156,7 +161,7 @@ fn outliers(report: &Value) -> Result<String, ReadmeError> {
     )
 }
 
-fn pbvs_runs<'a>(report: &'a Value, scenario: &str) -> Result<&'a Vec<Value>, ReadmeError> {
+fn pbvs_runs<'a>(report: &'a Value, scenario: &str) -> Result<&'a Vec<Value>, TablesError> {
     run(report, scenario)?["runs"]
         .as_array()
         .ok_or_else(|| missing(format!("{scenario}: `runs`")))
@@ -172,7 +177,7 @@ fn joined(values: &[String]) -> String {
 }
 
 /// The steps of a run, with its stop reason when it did not converge.
-fn steps(r: &Value, context: &str) -> Result<String, ReadmeError> {
+fn steps(r: &Value, context: &str) -> Result<String, TablesError> {
     let n = number(r, "steps", context)?;
     match r["stop"].as_str() {
         Some("converged") => Ok(format!("{n}")),
@@ -181,7 +186,7 @@ fn steps(r: &Value, context: &str) -> Result<String, ReadmeError> {
     }
 }
 
-fn pbvs(report: &Value) -> Result<String, ReadmeError> {
+fn pbvs(report: &Value) -> Result<String, TablesError> {
     let recordings = [
         ("paper_pbvs_posit_epnp.json", "(Figs. 11–16, 0.5 px)"),
         ("paper_pbvs_posit.json", "(Figs. 11–16, 0.5 px)"),
@@ -194,14 +199,14 @@ fn pbvs(report: &Value) -> Result<String, ReadmeError> {
     );
     for (scenario, what) in recordings {
         let runs = pbvs_runs(report, scenario)?;
-        let col = |field: &str, f: fn(f64) -> String| -> Result<String, ReadmeError> {
+        let col = |field: &str, f: fn(f64) -> String| -> Result<String, TablesError> {
             let v = runs
                 .iter()
                 .map(|r| number(r, field, scenario).map(f))
                 .collect::<Result<Vec<_>, _>>()?;
             Ok(joined(&v))
         };
-        let mm_deg = |a: &str, b: &str| -> Result<String, ReadmeError> {
+        let mm_deg = |a: &str, b: &str| -> Result<String, TablesError> {
             Ok(format!(
                 "{} mm, {}°",
                 col(a, |v| format!("{v:.2}"))?,
@@ -227,13 +232,13 @@ fn pbvs(report: &Value) -> Result<String, ReadmeError> {
     Ok(out)
 }
 
-fn servo_laws(report: &Value) -> Result<String, ReadmeError> {
+fn servo_laws(report: &Value) -> Result<String, TablesError> {
     let mut out = String::from(
         "| start | run | steps | camera's largest retreat | features' excursion towards the border | closest to the border | true error at the stop |\n|---|---|---|---|---|---|---|\n",
     );
     // the columns' values without their units: steps, retreat (mm), excursion (px),
     // border margin (px), true error (mm, °)
-    let fields = |r: &Value, scenario: &str| -> Result<[String; 6], ReadmeError> {
+    let fields = |r: &Value, scenario: &str| -> Result<[String; 6], TablesError> {
         Ok([
             steps(r, scenario)?,
             format!("{:.1}", number(r, "max_retreat_mm", scenario)?),
@@ -301,7 +306,7 @@ fn servo_laws(report: &Value) -> Result<String, ReadmeError> {
     Ok(out)
 }
 
-fn ekf_control_input(report: &Value) -> Result<String, ReadmeError> {
+fn ekf_control_input(report: &Value) -> Result<String, TablesError> {
     let scenario = "ekf_control_input.json";
     let mut out = String::from("| run | steps | RMS estimation error | true error at the stop |\n|---|---|---|---|\n");
     for r in pbvs_runs(report, scenario)? {
@@ -323,7 +328,7 @@ fn ekf_control_input(report: &Value) -> Result<String, ReadmeError> {
 }
 
 /// Every block of [`BLOCKS`], built from a report (`report.json` as JSON).
-pub fn readme_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, ReadmeError> {
+pub fn result_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, TablesError> {
     Ok(vec![
         (BLOCKS[0], pose_estimation(report)?),
         (BLOCKS[1], pbvs(report)?),
@@ -333,20 +338,37 @@ pub fn readme_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, Read
     ])
 }
 
-/// A README with its blocks rewritten from the report.
-pub fn rewrite(readme: &str, report: &Value) -> Result<String, String> {
-    let mut text = readme.to_string();
-    for (name, content) in readme_blocks(report).map_err(|e| e.to_string())? {
-        text = doc_tables::replace_block(&text, name, &content).map_err(|e| e.to_string())?;
+/// The blocks of `document` (a file name of [`DOCUMENTS`]).
+fn blocks_of(document: &str) -> Result<&'static [&'static str], String> {
+    DOCUMENTS
+        .iter()
+        .find(|(name, _)| *name == document)
+        .map(|(_, blocks)| *blocks)
+        .ok_or_else(|| format!("{document}: not a page with generated tables of results"))
+}
+
+/// A page of the guide (`document`, a file name of [`DOCUMENTS`]) with its blocks
+/// rewritten from the report.
+pub fn rewrite(document: &str, text: &str, report: &Value) -> Result<String, String> {
+    let names = blocks_of(document)?;
+    let mut text = text.to_string();
+    for (name, content) in result_blocks(report).map_err(|e| e.to_string())? {
+        if names.contains(&name) {
+            text = doc_tables::replace_block(&text, name, &content).map_err(|e| e.to_string())?;
+        }
     }
     Ok(text)
 }
 
-/// The README's lines that differ from the report's tables.
-pub fn check(readme: &str, report: &Value) -> Result<Vec<BlockDifference>, String> {
+/// The lines of a page of the guide that differ from the report's tables.
+pub fn check(document: &str, text: &str, report: &Value) -> Result<Vec<BlockDifference>, String> {
+    let names = blocks_of(document)?;
     let mut diffs = Vec::new();
-    for (name, content) in readme_blocks(report).map_err(|e| e.to_string())? {
-        diffs.extend(doc_tables::compare_block(readme, name, &content, README_TOLERANCE).map_err(|e| e.to_string())?);
+    for (name, content) in result_blocks(report).map_err(|e| e.to_string())? {
+        if names.contains(&name) {
+            // the tables are text made from the committed report: they must match exactly
+            diffs.extend(doc_tables::compare_block_exact(text, name, &content).map_err(|e| e.to_string())?);
+        }
     }
     Ok(diffs)
 }
@@ -365,7 +387,17 @@ mod tests {
 
     #[test]
     fn a_missing_run_is_an_error_that_names_it() {
-        let e = readme_blocks(&serde_json::json!({"runs": []})).unwrap_err();
+        let e = result_blocks(&serde_json::json!({"runs": []})).unwrap_err();
         assert!(e.to_string().contains("scenarios/paper_pose_estimation.json"), "{e}");
+    }
+
+    #[test]
+    fn every_block_lives_in_exactly_one_page() {
+        for b in BLOCKS {
+            let pages = DOCUMENTS.iter().filter(|(_, blocks)| blocks.contains(&b)).count();
+            assert_eq!(pages, 1, "{b}");
+        }
+        assert_eq!(DOCUMENTS.iter().map(|(_, b)| b.len()).sum::<usize>(), BLOCKS.len());
+        assert!(blocks_of("README.md").is_err());
     }
 }
