@@ -532,10 +532,18 @@ mod tests {
     use crate::geometry::{pose_distance, pose_from_vector, PoseVector};
     use crate::target::Target;
 
-    /// The analytic Jacobian C of eq. (20) against central finite differences.
+    /// The analytic Jacobian C of eq. (20) against central finite differences, with
+    /// fx ≠ fy and an off-centre principal point so that a row built with the other
+    /// axis's focal length or principal point differs from the differences (with
+    /// `Camera::default()`, fx = fy and an fx/fy mix-up in a row is invisible).
     #[test]
     fn jacobian_matches_finite_differences() {
-        let k = Camera::default().intrinsics();
+        let k = Intrinsics {
+            fx: 830.0,
+            fy: 610.0,
+            cx: 371.5,
+            cy: 198.25,
+        };
         let object = Target::cube(0.1).points3();
         for trial in 0..50 {
             let s = trial as f64;
