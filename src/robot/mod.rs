@@ -492,6 +492,101 @@ mod tests {
         );
     }
 
+    /// Rates applied as given ([`ArmRobot::integrate_controller_rates`]: no speed check,
+    /// no limit stop) over a long period, from a start on a limit: the final clamp is
+    /// what keeps the joints within their limits. Controller J2 starts on its upper limit
+    /// (110°) and is driven outward; J3 (−20°, limit 0°) is driven 2 rad past its upper
+    /// limit; J4 (0°, limits ±110°) 2 rad past its lower one; J1 moves inward and J5 not
+    /// at all. The clamped joints sit exactly on their limits and are reported; the
+    /// others moved by rate × period.
+    #[test]
+    fn integrated_rates_past_a_limit_are_clamped_onto_it() {
+        let arm = catalyst5t::arm();
+        let limits = arm.limits().clone();
+        let deg = |d: f64| d.to_radians();
+        let start_c = [deg(10.0), deg(110.0), deg(-20.0), deg(0.0), deg(30.0)];
+        let mut robot = ArmRobot::new(arm.clone(), &limits.dh_angles(&start_c)).unwrap();
+        assert_eq!(robot.controller_angles()[1], deg(110.0), "J2 starts on its limit");
+        let dt = 2.0;
+        let rates = [-0.1, 0.5, (deg(20.0) + 2.0) / dt, -(deg(110.0) + 2.0) / dt, 0.0];
+        let start = robot.controller_angles().to_vec();
+        let clamped = robot.integrate_controller_rates(&rates, dt).unwrap();
+        assert_eq!(clamped, vec![1, 2, 3]);
+        let c = robot.controller_angles();
+        assert_eq!(c[1], limits.upper()[1]);
+        assert_eq!(c[2], limits.upper()[2]);
+        assert_eq!(c[3], limits.lower()[3]);
+        for j in [0, 4] {
+            assert!((c[j] - (start[j] + rates[j] * dt)).abs() < 1e-15, "J{}", j + 1);
+        }
+        assert!(limits.controller_violations(c, 0.0).is_empty(), "{c:?}");
+        // the DH angles and the kinematics follow the clamped controller angles
+        assert_eq!(robot.q(), limits.dh_angles(c).as_slice());
+        assert_eq!(robot.base_from_flange(), arm.base_from_flange(robot.q()));
+        // within the limits nothing is clamped
+        let back = robot
+            .integrate_controller_rates(&[0.0, -0.1, -0.1, 0.1, 0.0], 0.5)
+            .unwrap();
+        assert!(back.is_empty(), "{back:?}");
+        assert!(limits.controller_violations(robot.controller_angles(), 0.0).is_empty());
+    }
+
+    /// In the servo loop ([`RobotModel::apply_twist`]) the limit stop bounds the rates so
+    /// that no joint passes a limit within the step: the final clamp then removes at most
+    /// a rounding error. From starts with joints on their limits, with periods up to 10 s
+    /// and twists far above the speed limits, every step ends within the limits (tolerance
+    /// 0), and what the clamp removed, recomputed from the same solve, is below 1e-12 rad.
+    #[test]
+    fn the_servo_step_stops_on_limits_and_the_clamp_removes_only_rounding() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(32);
+        let arm = catalyst5t::arm();
+        let limits = arm.limits().clone();
+        let (mut steps, mut reached, mut clamps) = (0, 0, 0);
+        let mut worst_overshoot: f64 = 0.0;
+        for _ in 0..300 {
+            let mut c: Vec<f64> = (0..5)
+                .map(|j| rng.random_range(limits.lower()[j]..=limits.upper()[j]))
+                .collect();
+            for _ in 0..rng.random_range(1..=2) {
+                let j = rng.random_range(0..5);
+                c[j] = if rng.random_bool(0.5) {
+                    limits.upper()[j]
+                } else {
+                    limits.lower()[j]
+                };
+            }
+            let mut robot = RobotModel::Arm(ArmRobot::new(arm.clone(), &limits.dh_angles(&c)).unwrap());
+            let solver = JointRateSolver {
+                limit_tolerance: if rng.random_bool(0.5) { 1e-9 } else { 0.0 },
+                ..JointRateSolver::default()
+            };
+            let dt = [0.04, 0.5, 2.0, 10.0][rng.random_range(0..4)];
+            let scale = if rng.random_bool(0.5) { 0.2 } else { 5.0 };
+            let tw = Vector6::from_fn(|_, _| rng.random_range(-scale..scale));
+            for _ in 0..5 {
+                let (q, before) = (robot.joint_positions().to_vec(), robot.controller_positions().to_vec());
+                let r = solver.solve_step(&arm, &q, &tw, dt).unwrap();
+                let m = robot.apply_twist(&tw, dt, &solver).unwrap();
+                steps += 1;
+                reached += usize::from(!m.reached_limit.is_empty());
+                clamps += m.clamped.len();
+                let after = robot.controller_positions();
+                assert!(limits.controller_violations(after, 0.0).is_empty(), "{after:?}");
+                for &j in &m.clamped {
+                    let free = before[j] + r.controller[j] * dt;
+                    let overshoot = (free - limits.upper()[j]).max(limits.lower()[j] - free);
+                    worst_overshoot = worst_overshoot.max(overshoot);
+                }
+            }
+        }
+        eprintln!(
+            "{steps} steps, {reached} stopped on a limit, {clamps} clamps, worst overshoot {worst_overshoot:e} rad"
+        );
+        assert!(reached > 100, "{reached} steps stopped on a limit");
+        assert!(worst_overshoot < 1e-12, "{worst_overshoot}");
+    }
+
     /// The free flyer's report against what it did: the twist recovered from the pose
     /// change over the step (`Δp/dt` and `log(R₁·R₀ᵀ)/dt`, exact for a twist held over
     /// the step in the base frame), from a pose that is not the identity, is the
