@@ -292,6 +292,7 @@ fn results_do_not_depend_on_the_number_of_threads() {
 fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
     let s = sweep(&closed_loop(&["truth", "epnp", "ekf"], &[1.0], &[0.1], 4));
     let (rows, _) = run(&s, None);
+    let mut estimated = 0;
     for r in &rows {
         let TrialOutcome::ClosedLoop(t) = &r.outcome else {
             unreachable!()
@@ -305,7 +306,8 @@ fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
             _ => unreachable!(),
         };
         let mut metrics = PbvsAccumulator::new(lo, hi).with_image(scenario.camera.size());
-        pbvs::run(&scenario, &setup, &mut metrics_observer(&mut metrics)).unwrap();
+        let mut errors = Vec::new();
+        pbvs::run(&scenario, &setup, &mut metrics_observer(&mut metrics, &mut errors)).unwrap();
         let m = &metrics.runs[0];
         assert_eq!(m.run, s.cells[r.cell].source.name());
         assert_eq!((m.steps, m.converged), (t.steps, t.converged), "trial {}", r.index);
@@ -320,8 +322,31 @@ fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
             "trial {}",
             r.index
         );
-        if let Some((mm, deg)) = t.rms_estimation_error {
-            assert!(close(m.rms_estimation_error_mm, mm) && close(m.rms_estimation_error_deg, deg));
+        // the RMS estimation error, from the steps' estimates and true poses directly
+        let independent = match t.rms_estimation_error {
+            Some(_) if m.run == "truth" => Some((0.0, 0.0)),
+            _ if errors.is_empty() => None,
+            _ => {
+                let n = errors.len() as f64;
+                let rms = |f: fn(&(f64, f64)) -> f64| (errors.iter().map(|e| f(e).powi(2)).sum::<f64>() / n).sqrt();
+                Some((rms(|e| e.0), rms(|e| e.1)))
+            }
+        };
+        match (t.rms_estimation_error, independent) {
+            (Some((mm, deg)), Some((imm, ideg))) => {
+                assert!(
+                    close(imm, mm) && close(ideg, deg),
+                    "trial {}: {mm} mm {deg}° against {imm} mm {ideg}°",
+                    r.index
+                );
+                if m.run != "truth" {
+                    // 1 px of noise: not zero, so a wrong formula would show
+                    assert!(mm > 0.01 && deg > 0.001, "trial {}: {mm} mm {deg}°", r.index);
+                    estimated += 1;
+                }
+            }
+            (None, None) => {}
+            (a, b) => panic!("trial {}: {a:?} against {b:?}", r.index),
         }
         assert!(
             close(m.feature_excursion_px, t.max_feature_excursion_px.unwrap()),
@@ -329,11 +354,15 @@ fn a_closed_loop_trial_is_the_run_of_its_own_scenario() {
             r.index
         );
     }
+    assert_eq!(estimated, 8, "the epnp and ekf trials of the 4 starts");
 }
 
-/// The library's own PBVS metrics as an observer.
-fn metrics_observer(m: &mut PbvsAccumulator) -> impl pbvs::PbvsObserver + '_ {
-    struct O<'a>(&'a mut PbvsAccumulator);
+/// The library's own PBVS metrics as an observer, and beside them each step's
+/// estimation error computed here, not by the library: the distance ‖t̂ − t‖ (mm)
+/// between the estimated and true translations, and the angle (degrees) between the
+/// rotations from their Frobenius distance, ‖R̂ − R‖_F = 2√2·sin(θ/2).
+fn metrics_observer<'a>(m: &'a mut PbvsAccumulator, errors: &'a mut Vec<(f64, f64)>) -> impl pbvs::PbvsObserver + 'a {
+    struct O<'a>(&'a mut PbvsAccumulator, &'a mut Vec<(f64, f64)>);
     impl pbvs::PbvsObserver for O<'_> {
         fn run_start(&mut self, run: &pbvs::PbvsRunStart) -> Result<(), String> {
             self.0.run_start(run);
@@ -341,6 +370,14 @@ fn metrics_observer(m: &mut PbvsAccumulator) -> impl pbvs::PbvsObserver + '_ {
         }
         fn step(&mut self, _run: &pbvs::PbvsRunStart, step: &pbvs::PbvsStep) -> Result<(), String> {
             self.0.step(step);
+            if let Some(e) = &step.estimate {
+                let (est, truth) = (&e.camera_from_target, &step.camera_from_target);
+                let dt = (est.translation.vector - truth.translation.vector).norm();
+                let frobenius =
+                    (est.rotation.to_rotation_matrix().matrix() - truth.rotation.to_rotation_matrix().matrix()).norm();
+                let angle = 2.0 * (frobenius / (2.0 * 2f64.sqrt())).min(1.0).asin();
+                self.1.push((dt * 1e3, angle.to_degrees()));
+            }
             Ok(())
         }
         fn run_end(&mut self, _run: &pbvs::PbvsRunStart, end: &pbvs::PbvsRunEnd) -> Result<(), String> {
@@ -348,7 +385,7 @@ fn metrics_observer(m: &mut PbvsAccumulator) -> impl pbvs::PbvsObserver + '_ {
             Ok(())
         }
     }
-    O(m)
+    O(m, errors)
 }
 
 // ---------------------------------------------------------------- validation

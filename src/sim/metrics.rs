@@ -517,6 +517,83 @@ mod tests {
         assert_eq!(ErrorAccumulator::default().finish().mean_reprojection_px, 0.0);
     }
 
+    /// RMS and maximum errors per component over estimates of poses that are not the
+    /// identity, against values worked out by hand. The poses are built with nalgebra's
+    /// own Euler angles (`from_euler_angles(φ, α, ø)` is `Rz(ø)·Ry(α)·Rx(φ)`, the paper's
+    /// eq. 1), not with vservo's pose vector; each estimate is its truth with the
+    /// components offset by a known amount (mm, degrees). The second frame's roll crosses
+    /// ±180° (179° + 3°, read back as −178°): its error is 3°, not −357°. Expected, from
+    /// the offsets below: RMS x = √(25/3), y = √3, z = √(100/3) mm, roll = √(14/3),
+    /// pitch = √2, yaw = √½ degrees; maxima 4, 2, 8 mm, 3, 2, 1 degrees (the largest x
+    /// and z offsets are negative).
+    #[test]
+    fn rms_and_max_errors_of_poses_that_are_not_the_identity() {
+        use nalgebra::{Translation3, UnitQuaternion};
+        // [x, y, z] m and [roll ø, pitch α, yaw φ] degrees of each truth, and the offsets
+        // of its estimate in mm and degrees
+        let frames: [([f64; 3], [f64; 3], [f64; 6]); 3] = [
+            (
+                [0.12, -0.05, 0.6],
+                [40.0, -25.0, 60.0],
+                [3.0, -1.0, 0.0, 2.0, -1.0, 0.5],
+            ),
+            (
+                [-0.2, 0.1, 1.1],
+                [179.0, 30.0, -120.0],
+                [-4.0, 2.0, 6.0, 3.0, 1.0, -0.5],
+            ),
+            (
+                [0.05, 0.3, 0.8],
+                [-90.0, 70.0, 150.0],
+                [0.0, -2.0, -8.0, -1.0, 2.0, 1.0],
+            ),
+        ];
+        let pose = |t: [f64; 3], rpy_deg: [f64; 3]| {
+            let [roll, pitch, yaw] = rpy_deg.map(f64::to_radians);
+            Pose::from_parts(
+                Translation3::new(t[0], t[1], t[2]),
+                UnitQuaternion::from_euler_angles(yaw, pitch, roll),
+            )
+        };
+        let mut acc = ErrorAccumulator::default();
+        for (t, rpy, d) in frames {
+            let truth = pose(t, rpy);
+            let estimate = pose(
+                [t[0] + d[0] * 1e-3, t[1] + d[1] * 1e-3, t[2] + d[2] * 1e-3],
+                [rpy[0] + d[3], rpy[1] + d[4], rpy[2] + d[5]],
+            );
+            acc.add(&estimate, &truth, Some(0.5), 10);
+        }
+        let m = acc.finish();
+        let rms = [
+            (25.0f64 / 3.0).sqrt(),
+            3f64.sqrt(),
+            (100.0f64 / 3.0).sqrt(),
+            (14.0f64 / 3.0).sqrt(),
+            2f64.sqrt(),
+            0.5f64.sqrt(),
+        ];
+        let max = [4.0, 2.0, 8.0, 3.0, 2.0, 1.0];
+        let (got_rms, got_max) = (m.rms_error.to_array(), m.max_error.to_array());
+        for i in 0..6 {
+            assert!(
+                (got_rms[i] - rms[i]).abs() < 1e-9,
+                "{}: RMS {} against {}",
+                COMPONENTS[i],
+                got_rms[i],
+                rms[i]
+            );
+            assert!(
+                (got_max[i] - max[i]).abs() < 1e-9,
+                "{}: max {} against {}",
+                COMPONENTS[i],
+                got_max[i],
+                max[i]
+            );
+        }
+        assert_eq!((m.estimates, m.failures), (3, 0));
+    }
+
     #[test]
     fn failures_are_counted_apart_from_the_estimates() {
         let pose = Pose::identity();
