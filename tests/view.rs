@@ -169,16 +169,57 @@ fn http_get(port: u16, path: &str) -> Response {
 /// How many messages of each kind: (store infos, Arrow chunks, blueprint activations).
 type Counts = (usize, usize, usize);
 
-/// The messages a recording file holds, by kind.
+/// The messages a recording file holds, by kind, counted from the file's framing
+/// without Rerun's decoder (the server loads files with `record::view::read_messages`,
+/// which uses it; a message it lost would go unnoticed if the count came from it too).
+/// An `.rrd` of Rerun 0.36 (`re_log_encoding::rrd::frames`) is one or more streams, each
+/// a 12-byte header (`RRF2`, the writer's version, 4 bytes of options), then messages,
+/// each a 16-byte header (kind and payload length, little-endian u64: 0 end, 1 store
+/// info, 2 Arrow chunk, 3 blueprint activation) and its payload; the end message's
+/// payload is the footer, followed by a 32-byte stream footer ending in `RRF2FOOT` and
+/// its entry count, 1. The count is checked against `read_messages`'s too.
 fn file_counts(path: &Path) -> Counts {
+    let bytes = std::fs::read(path).unwrap();
+    let name = path.display();
+    let u64_at = |at: usize| u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap());
     let mut counts = (0, 0, 0);
+    let mut at = 0;
+    let mut streams = 0;
+    while at < bytes.len() {
+        assert_eq!(&bytes[at..at + 4], b"RRF2", "{name}: a stream header at byte {at}");
+        streams += 1;
+        at += 12;
+        loop {
+            assert!(at + 16 <= bytes.len(), "{name}: a message header at byte {at}");
+            let (kind, len) = (u64_at(at), u64_at(at + 8) as usize);
+            at += 16 + len;
+            assert!(at <= bytes.len(), "{name}: a message of {len} bytes past the end");
+            match kind {
+                0 => break,
+                1 => counts.0 += 1,
+                2 => counts.1 += 1,
+                3 => counts.2 += 1,
+                other => panic!("{name}: a message of unknown kind {other}"),
+            }
+        }
+        let footer = &bytes[at..at + 32];
+        assert_eq!(&footer[20..28], b"RRF2FOOT", "{name}: the stream footer");
+        assert_eq!(u32::from_le_bytes(footer[28..32].try_into().unwrap()), 1, "{name}");
+        at += 32;
+    }
+    assert!(streams >= 1, "{name}: no stream");
+    let mut decoded = (0, 0, 0);
     for msg in read_messages(path).unwrap() {
         match msg {
-            rerun::log::LogMsg::SetStoreInfo(_) => counts.0 += 1,
-            rerun::log::LogMsg::ArrowMsg(..) => counts.1 += 1,
-            rerun::log::LogMsg::BlueprintActivationCommand(_) => counts.2 += 1,
+            rerun::log::LogMsg::SetStoreInfo(_) => decoded.0 += 1,
+            rerun::log::LogMsg::ArrowMsg(..) => decoded.1 += 1,
+            rerun::log::LogMsg::BlueprintActivationCommand(_) => decoded.2 += 1,
         }
     }
+    assert_eq!(
+        decoded, counts,
+        "{name}: the messages the server loads, against the file's frames"
+    );
     counts
 }
 
