@@ -434,17 +434,7 @@ fn refine_betas<const NB: usize, const NP: usize>(
         let mut jtj = [[0.0; NB]; NB];
         let mut jtr = [0.0; NB];
         for p in 0..NP {
-            let mut row = [0.0; NB];
-            let mut quad = 0.0;
-            for kk in 0..NB {
-                let mut gb = 0.0;
-                for ll in 0..NB {
-                    gb += gram[p][kk][ll] * beta[ll];
-                }
-                row[kk] = 2.0 * gb;
-                quad += beta[kk] * gb;
-            }
-            let res = rho[p] - quad;
+            let (row, res) = distance_row(&gram[p], rho[p], &beta);
             // the lower triangle: all that `solve_spd` reads
             for kk in 0..NB {
                 for ll in 0..kk + 1 {
@@ -473,6 +463,23 @@ fn refine_betas<const NB: usize, const NP: usize>(
         }
     }
     Some(beta)
+}
+
+/// One distance constraint's Gauss–Newton row at `beta`: the gradient `2Gβ` of `βᵀGβ`
+/// (G symmetric) and the residual `ρ − βᵀGβ`.
+#[inline(always)]
+fn distance_row<const NB: usize>(gram: &[[f64; NB]; NB], rho: f64, beta: &[f64; NB]) -> ([f64; NB], f64) {
+    let mut row = [0.0; NB];
+    let mut quad = 0.0;
+    for kk in 0..NB {
+        let mut gb = 0.0;
+        for ll in 0..NB {
+            gb += gram[kk][ll] * beta[ll];
+        }
+        row[kk] = 2.0 * gb;
+        quad += beta[kk] * gb;
+    }
+    (row, rho - quad)
 }
 
 /// True when `beta` is within `√fraction2` (relative) of a known solution or its negative.
@@ -544,6 +551,84 @@ mod tests {
         );
         let rms = e.reprojection_rms_px.unwrap();
         assert!(rms < 1e-4, "{rms}");
+    }
+
+    /// Gram matrices `G_kl = d_k·d_l` of random difference vectors, as `solve` builds
+    /// them, and the squared distances `ρ = βᵀGβ` of a random β.
+    fn random_constraints<const NB: usize, const NP: usize>(
+        rng: &mut ChaCha8Rng,
+    ) -> ([[[f64; NB]; NB]; NP], [f64; NP], [f64; NB]) {
+        let beta: [f64; NB] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+        let gram: [[[f64; NB]; NB]; NP] = std::array::from_fn(|_| {
+            let d: [Vector3<f64>; NB] = std::array::from_fn(|_| Vector3::from_fn(|_, _| rng.random_range(-1.0..1.0)));
+            std::array::from_fn(|k| std::array::from_fn(|l| d[k].dot(&d[l])))
+        });
+        let rho = std::array::from_fn(|p| {
+            let g = &gram[p];
+            (0..NB)
+                .map(|k| (0..NB).map(|l| beta[k] * g[k][l] * beta[l]).sum::<f64>())
+                .sum()
+        });
+        (gram, rho, beta)
+    }
+
+    /// The Gauss–Newton rows of the betas' refinement against central finite differences
+    /// of `βᵀGβ`, and the residual against `ρ − βᵀGβ` summed here term by term, for 4 and
+    /// 3 betas. (`βᵀGβ` is quadratic: central differences are exact but for rounding,
+    /// ~1e-10 relative with h = 1e-6; the tolerance is 1e-8.)
+    #[test]
+    fn the_betas_gauss_newton_rows_match_finite_differences() {
+        fn check<const NB: usize, const NP: usize>(rng: &mut ChaCha8Rng) {
+            let (gram, rho, _) = random_constraints::<NB, NP>(rng);
+            let beta: [f64; NB] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+            for p in 0..NP {
+                let g = &gram[p];
+                let quad = |b: &[f64; NB]| {
+                    (0..NB)
+                        .map(|k| (0..NB).map(|l| b[k] * g[k][l] * b[l]).sum::<f64>())
+                        .sum::<f64>()
+                };
+                let (row, res) = distance_row(g, rho[p], &beta);
+                assert!(
+                    (res - (rho[p] - quad(&beta))).abs() < 1e-12 * (1.0 + rho[p].abs()),
+                    "{res}"
+                );
+                let h = 1e-6;
+                for k in 0..NB {
+                    let (mut up, mut down) = (beta, beta);
+                    up[k] += h;
+                    down[k] -= h;
+                    let fd = (quad(&up) - quad(&down)) / (2.0 * h);
+                    assert!(
+                        (row[k] - fd).abs() < 1e-8 * (1.0 + fd.abs()),
+                        "NB {NB} pair {p} β{k}: {} against {fd}",
+                        row[k]
+                    );
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(433);
+        for _ in 0..100 {
+            check::<4, 6>(&mut rng);
+            check::<3, 3>(&mut rng);
+        }
+    }
+
+    /// Gauss–Newton on consistent constraints converges quadratically: from 1 % off the
+    /// betas that satisfy them, the refinement ends on them (or their negatives) to 1e-9.
+    #[test]
+    fn the_betas_refinement_ends_on_an_exact_solution() {
+        let mut rng = ChaCha8Rng::seed_from_u64(434);
+        let mut worst: f64 = 0.0;
+        for _ in 0..200 {
+            let (gram, rho, truth) = random_constraints::<4, 6>(&mut rng);
+            let start = truth.map(|b| b * (1.0 + rng.random_range(-0.01..0.01)));
+            let beta = refine_betas(&gram, &rho, start, &[]).unwrap();
+            let norm = truth.iter().map(|b| b * b).sum::<f64>().sqrt();
+            let off = |sign: f64| (0..4).map(|k| (beta[k] - sign * truth[k]).powi(2)).sum::<f64>().sqrt() / norm;
+            worst = worst.max(off(1.0).min(off(-1.0)));
+        }
+        assert!(worst < 1e-9, "{worst}");
     }
 
     proptest! {
