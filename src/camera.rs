@@ -413,21 +413,53 @@ mod tests {
         assert_eq!(obs.ids, vec![0]);
     }
 
+    /// Each coordinate gets its own N(0, σ²) (σ = 2 px, around a pixel that is not the
+    /// origin), independent of the other: per axis the mean, the standard deviation and
+    /// the share within ±σ (68.27 % for a normal distribution), and the correlation of
+    /// the two axes, each within 4 standard errors of its expected value over n = 20 000
+    /// draws (mean σ/√n = 0.014 px, σ ≈ σ/√(2n) = 0.010 px, share √(p(1−p)/n) = 0.33 %,
+    /// correlation 1/√n = 0.007). Pooling x² + y² would let noise on one axis only, with
+    /// √2·σ, pass. A seed gives the same draws.
     #[test]
-    fn noise_is_seeded_and_has_the_right_spread() {
-        let noise = PixelNoise { sigma: 2.0 };
+    fn noise_is_seeded_and_has_the_right_spread_on_each_axis() {
+        let sigma = 2.0;
+        let noise = PixelNoise { sigma };
+        let centre = Point2::new(320.5, 240.25);
         let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let mut sum2 = 0.0;
         let n = 20000;
+        let mut d = Vec::with_capacity(n);
         for _ in 0..n {
-            let pa = noise.apply(Point2::new(0.0, 0.0), &mut a);
-            let pb = noise.apply(Point2::new(0.0, 0.0), &mut b);
-            assert_eq!(pa, pb);
-            sum2 += pa.x * pa.x + pa.y * pa.y;
+            let pa = noise.apply(centre, &mut a);
+            assert_eq!(pa, noise.apply(centre, &mut b));
+            d.push(pa - centre);
         }
-        let sigma = (sum2 / (2.0 * n as f64)).sqrt();
-        assert!((sigma - 2.0).abs() < 0.05, "{sigma}");
+        let nf = n as f64;
+        let mean = |axis: usize| d.iter().map(|v| v[axis]).sum::<f64>() / nf;
+        let (mx, my) = (mean(0), mean(1));
+        let sd = |axis: usize, m: f64| (d.iter().map(|v| (v[axis] - m).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt();
+        let (sx, sy) = (sd(0, mx), sd(1, my));
+        let within = |axis: usize| d.iter().filter(|v| v[axis].abs() <= sigma).count() as f64 / nf;
+        let correlation = d.iter().map(|v| (v.x - mx) * (v.y - my)).sum::<f64>() / ((nf - 1.0) * sx * sy);
+        eprintln!(
+            "mean ({mx:.4}, {my:.4}) px, σ ({sx:.4}, {sy:.4}) px, within ±σ ({:.4}, {:.4}), correlation {correlation:.4}",
+            within(0),
+            within(1)
+        );
+        for (axis, m, s) in [(0, mx, sx), (1, my, sy)] {
+            assert!(m.abs() < 4.0 * sigma / nf.sqrt(), "axis {axis}: mean {m}");
+            assert!(
+                (s - sigma).abs() < 4.0 * sigma / (2.0 * nf).sqrt(),
+                "axis {axis}: σ {s}"
+            );
+            let p = 0.682_689;
+            assert!(
+                (within(axis) - p).abs() < 4.0 * (p * (1.0 - p) / nf).sqrt(),
+                "axis {axis}: {}",
+                within(axis)
+            );
+        }
+        assert!(correlation.abs() < 4.0 / nf.sqrt(), "correlation {correlation}");
     }
 
     /// Without outliers, `ImageNoise` draws exactly what `PixelNoise` draws.

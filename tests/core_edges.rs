@@ -75,15 +75,31 @@ fn posit_centroid_reads_the_centre_of_the_image_points_noise_free() {
     let k = cam.intrinsics();
     let cube = Target::cube(0.1).points3();
     let mut est = make_estimator(Method::PositCentroid, &EstimatorParams::default(), 0.04);
-    // off the axis the centroid is not the image of the centre: the reading's bias is
-    // the whole error (measured 0.41, 1.01 and 0.009 mm for these three poses; bound
-    // 1.5 mm), and the rotation is exact
+    // Off the axis the centroid of the image points is not the image of the cube's
+    // centre. The reading's whole error follows from that: the cube's points are centred
+    // on its centre, so the object matrix B of eq. (10)–(11) sums to zero over the points
+    // and a reference image shifted by (δx, δy) leaves I, J, the εi and so the rotation
+    // and the depth Z₀ as with the true image of the centre; the translation is then
+    // Z₀·(x̄, ȳ, 1) with (x̄, ȳ) the normalised image centroid, against Z₀·(x_c, y_c, 1).
+    // Expected error Z₀·‖(x̄ − x_c, ȳ − y_c)‖, computed here from the projected points:
+    // 0.4115, 1.0073 and 0.0093 mm for these poses, matched to 1e-10 m (measured 1.3e-12 m
+    // at most: POSIT stops when no εi moves by more than 1e-9). The rotation is exact to
+    // 7e-10 rad (measured; bound 5e-9).
     for (x, y, z) in [(0.05, -0.03, 0.6), (-0.08, 0.06, 0.5), (0.0, 0.0, 0.7)] {
         let truth = pose_from_vector(&PoseVector::new(x, y, z, 0.3, -0.2, 0.25));
         let image: Vec<_> = cube.iter().map(|p| k.project(&(truth * p))).collect();
         let e = est.estimate(&k, &cube, &image).unwrap();
         let (dt, dr) = pose_distance(&e.camera_from_target, &truth);
-        assert!(dt < 1.5e-3 && dr < 1e-9, "at ({x}, {y}, {z}): {dt} m, {dr} rad");
+        let n = image.len() as f64;
+        let (xm, ym) = image
+            .iter()
+            .map(|p| ((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy))
+            .fold((0.0, 0.0), |(a, b), (u, v)| (a + u / n, b + v / n));
+        let expected = z * (xm - x / z).hypot(ym - y / z);
+        assert!(
+            (dt - expected).abs() < 1e-10 && dr < 5e-9,
+            "at ({x}, {y}, {z}): {dt} m (expected {expected}), {dr} rad"
+        );
     }
 }
 

@@ -235,8 +235,12 @@ proptest! {
     #![proptest_config(seeded(48))]
 
     /// The EKF on a random smooth 6-DOF path (noise-free images, R matched to them):
-    /// after a second of tracking it stays within 2 mm and 0.2° of the truth; with
-    /// 1 px noise and the paper's R, within 2 cm and 2°, and always finite.
+    /// after a second of tracking it stays within 40 µm and 0.01° of the truth; with
+    /// 1 px noise and the paper's R, within 2 cm and 2° at every step and 6 mm and 1.2°
+    /// RMS over the path, and always finite. Measured over these 48 paths (steps 25–99):
+    /// noise-free, at most 13.3 µm and 0.0032°; with noise, at most 12.3 mm and 1.36° at a
+    /// step, and a path's RMS at most 3.8 mm and 0.77° (median 2.1 mm, 0.43°). The bounds
+    /// are 1.5–3.1× those.
     #[test]
     fn ekf_tracks_a_random_smooth_path(
         x in -0.05..0.05f64, y in -0.05..0.05f64, z in 0.45..0.8f64,
@@ -250,7 +254,11 @@ proptest! {
         let object = Target::cube(0.1).points3();
         let k = Camera::default().intrinsics();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for (r, sigma, tol_t, tol_r) in [(1.0, 0.0, 2e-3, 0.2f64.to_radians()), (1000.0, 1.0, 2e-2, 2f64.to_radians())] {
+        for (r, sigma, tol_t, tol_r, rms_t, rms_r) in [
+            (1.0, 0.0, 40e-6, 0.01f64.to_radians(), f64::INFINITY, f64::INFINITY),
+            (1000.0, 1.0, 2e-2, 2f64.to_radians(), 6e-3, 1.2f64.to_radians()),
+        ] {
+            let mut sum_sq = (0.0, 0.0);
             let mut ekf = Ekf::new(EkfParams { r, ..EkfParams::default() }, 0.04);
             let noise = ImageNoise::gaussian(sigma);
             for step in 0..100 {
@@ -261,8 +269,11 @@ proptest! {
                 if step >= 25 {
                     let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
                     prop_assert!(dt < tol_t && dr < tol_r, "r {r} sigma {sigma} step {step}: {dt} m {} deg", dr.to_degrees());
+                    sum_sq = (sum_sq.0 + dt * dt, sum_sq.1 + dr * dr);
                 }
             }
+            let (t, rot) = ((sum_sq.0 / 75.0).sqrt(), (sum_sq.1 / 75.0).sqrt());
+            prop_assert!(t < rms_t && rot < rms_r, "r {r} sigma {sigma}: RMS {t} m {} deg", rot.to_degrees());
         }
     }
 

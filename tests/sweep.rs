@@ -80,7 +80,8 @@ fn pose_cells(summary: &sweep::SweepSummary) -> Vec<&sweep::pose::PoseCell> {
 fn the_bound_is_reached_by_the_maximum_likelihood_estimate() {
     // epnp-gn minimises the reprojection error: the ML estimate under Gaussian noise.
     // 4000 trials at 1 px: the sampling error of an RMS is ≈ 1/√(2·4000) ≈ 1.1 %, so the
-    // ratio's lower limit is 1.0 minus 3 of those; the upper one is the 1.2.
+    // ratio must be 1 within 3 of those, 0.967–1.035 (measured 0.992–1.006 in these
+    // three cells; EPnP alone 1.19–1.24 in translation and 1.08–1.12 in rotation, outside).
     let at_half_a_metre = json!({"count": 4000, "distance_m": [0.5], "rotation_spread_deg": 0});
     let random = json!({"count": 4000, "distance_m": [0.5, 1.0], "off_axis_deg": [15], "rotation_spread_deg": 40});
     for poses in [at_half_a_metre, random] {
@@ -100,8 +101,8 @@ fn the_bound_is_reached_by_the_maximum_likelihood_estimate() {
             );
             match c.key.source.name() {
                 "epnp-gn" => {
-                    assert!((0.967..=1.2).contains(&rt), "epnp-gn translation {rt} × the bound");
-                    assert!((0.967..=1.2).contains(&rr), "epnp-gn rotation {rr} × the bound");
+                    assert!((0.967..=1.035).contains(&rt), "epnp-gn translation {rt} × the bound");
+                    assert!((0.967..=1.035).contains(&rr), "epnp-gn rotation {rr} × the bound");
                 }
                 _ => {
                     // EPnP alone is not the ML estimate: above epnp-gn, well above the bound

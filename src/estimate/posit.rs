@@ -248,6 +248,7 @@ mod tests {
         }
     }
 
+    /// The image centroid as the reference: the translation is biased, the rotation is not.
     #[test]
     fn centroid_variant_biases_translation_not_rotation() {
         let k = Camera::default().intrinsics();
@@ -262,7 +263,11 @@ mod tests {
         let est = centroid.estimate(&k, &object, &image).unwrap();
         let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
         assert!(dt > 1e-4, "the centroid variant should be biased, dt = {dt}");
-        assert!(dr < 2e-2, "rotation nearly untouched, dr = {dr}");
+        // the cube's points are centred on its centre, so the object matrix sums to zero
+        // over them and a shifted reference image leaves the rotation as it is: exact but
+        // for POSIT's stopping tolerance (measured 3.7e-10 rad here, 7e-10 at most in
+        // tests/core_edges.rs, which also checks the translation's bias)
+        assert!(dr < 5e-9, "rotation untouched, dr = {dr}");
     }
 
     #[test]
