@@ -64,20 +64,51 @@ impl PartialEq for Cancel {
 /// slow step is caught up by the next ones and a 10 s run takes 10 s, not 10 s plus
 /// the time spent simulating and recording.
 #[derive(Debug, Clone)]
-pub struct Pacer {
+pub struct Pacer<C: Clock = WallClock> {
     factor: Option<f64>,
     cancel: Option<Cancel>,
     origin: Option<(Instant, f64)>,
+    clock: C,
+}
+
+/// What a [`Pacer`] reads the time from and sleeps on: the wall clock ([`WallClock`]),
+/// or a test's clock.
+pub trait Clock {
+    /// The current instant.
+    fn now(&self) -> Instant;
+    /// Block for `duration`.
+    fn sleep(&self, duration: Duration);
+}
+
+/// The system's monotonic clock and `std::thread::sleep`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WallClock;
+
+impl Clock for WallClock {
+    fn now(&self) -> Instant {
+        Instant::now()
+    }
+    fn sleep(&self, duration: Duration) {
+        std::thread::sleep(duration)
+    }
 }
 
 impl Pacer {
     /// A pacer at `factor` × wall-clock speed (`None`: as fast as possible), stopping
     /// the run when `cancel` is set.
     pub fn new(factor: Option<f64>, cancel: Option<Cancel>) -> Pacer {
+        Pacer::with_clock(factor, cancel, WallClock)
+    }
+}
+
+impl<C: Clock> Pacer<C> {
+    /// [`Pacer::new`] on another clock.
+    pub fn with_clock(factor: Option<f64>, cancel: Option<Cancel>, clock: C) -> Pacer<C> {
         Pacer {
             factor: factor.filter(|f| f.is_finite() && *f > 0.0),
             cancel,
             origin: None,
+            clock,
         }
     }
 
@@ -97,7 +128,8 @@ impl Pacer {
     /// its step due now.
     pub fn deadline(&mut self, time: f64) -> Option<Instant> {
         let factor = self.factor?;
-        let (start, t0) = *self.origin.get_or_insert_with(|| (Instant::now(), time));
+        let clock = &self.clock;
+        let (start, t0) = *self.origin.get_or_insert_with(|| (clock.now(), time));
         let ahead = ((time - t0) / factor).max(0.0);
         // absurd factors (1e-300) give deadlines past what an Instant holds: no wait
         Duration::try_from_secs_f64(ahead)
@@ -113,14 +145,14 @@ impl Pacer {
             return Ok(());
         };
         loop {
-            let now = Instant::now();
+            let now = self.clock.now();
             if now >= deadline {
                 return Ok(());
             }
             let left = deadline - now;
             match &self.cancel {
-                Some(_) => std::thread::sleep(left.min(CANCEL_CHECK)),
-                None => std::thread::sleep(left),
+                Some(_) => self.clock.sleep(left.min(CANCEL_CHECK)),
+                None => self.clock.sleep(left),
             }
             self.check()?;
         }
@@ -546,49 +578,177 @@ fn run_once(options: &WatchOptions, stem: &str, index: usize, cancel: &Cancel) -
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_pacer_sleeps_to_each_deadline() {
-        // 1 s of simulated time at 10x: 0.1 s of wall time
-        let mut pacer = Pacer::new(Some(10.0), None);
-        let start = Instant::now();
-        for step in 0..=25 {
-            pacer.pace(step as f64 * 0.04).unwrap();
+    /// A clock that moves only when the pacer sleeps on it or the test advances it (the
+    /// time a step takes to simulate), and keeps the sleeps asked of it. After
+    /// `cancel_after` sleeps it sets the flag (as Ctrl-C would, from another thread).
+    struct TestClock {
+        origin: Instant,
+        now: std::cell::Cell<Duration>,
+        sleeps: std::cell::RefCell<Vec<Duration>>,
+        cancel_after: Option<(usize, Cancel)>,
+    }
+
+    impl TestClock {
+        fn new() -> TestClock {
+            TestClock {
+                origin: Instant::now(),
+                now: std::cell::Cell::new(Duration::ZERO),
+                sleeps: std::cell::RefCell::new(Vec::new()),
+                cancel_after: None,
+            }
         }
-        let wall = start.elapsed().as_secs_f64();
-        assert!((0.09..0.5).contains(&wall), "{wall} s");
+        fn advance(&self, d: Duration) {
+            self.now.set(self.now.get() + d);
+        }
+        fn elapsed(&self) -> Duration {
+            self.now.get()
+        }
+        fn slept(&self) -> Duration {
+            self.sleeps.borrow().iter().sum()
+        }
     }
 
+    impl Clock for &TestClock {
+        fn now(&self) -> Instant {
+            self.origin + self.now.get()
+        }
+        fn sleep(&self, d: Duration) {
+            self.advance(d);
+            let mut sleeps = self.sleeps.borrow_mut();
+            sleeps.push(d);
+            if let Some((n, cancel)) = &self.cancel_after {
+                if sleeps.len() >= *n {
+                    cancel.set();
+                }
+            }
+        }
+    }
+
+    /// Durations from f64 seconds round to the nanosecond.
+    fn close(a: Duration, b: f64) -> bool {
+        (a.as_secs_f64() - b).abs() < 2e-9
+    }
+
+    /// 1 s of simulated time at 10×, each step taking 1 ms to simulate: every step is
+    /// released exactly at its deadline (first step + t / 10), the pacer sleeping what the
+    /// simulation did not take; the first step is due at once.
     #[test]
-    fn restart_sets_the_clock_again_and_no_factor_never_sleeps() {
-        let mut pacer = Pacer::new(Some(1.0), None);
-        pacer.pace(5.0).unwrap();
-        pacer.restart();
-        let start = Instant::now();
-        pacer.pace(0.0).unwrap();
-        assert!(start.elapsed() < Duration::from_millis(20));
-        let mut fast = Pacer::new(None, None);
-        let start = Instant::now();
-        fast.pace(1000.0).unwrap();
-        assert!(start.elapsed() < Duration::from_millis(20));
+    fn the_pacer_releases_each_step_at_its_deadline() {
+        let clock = TestClock::new();
+        let mut pacer = Pacer::with_clock(Some(10.0), None, &clock);
+        let mut start = None;
+        for step in 0..=25 {
+            clock.advance(Duration::from_millis(1));
+            let t = step as f64 * 0.04;
+            pacer.pace(t).unwrap();
+            let origin = *start.get_or_insert(clock.elapsed());
+            assert!(
+                close(clock.elapsed() - origin, t / 10.0),
+                "step {step}: {:?}",
+                clock.elapsed() - origin
+            );
+        }
+        assert_eq!(clock.sleeps.borrow().len(), 25, "no sleep before the first step");
+        assert!(close(clock.slept(), 0.1 - 0.025), "{:?}", clock.slept());
+    }
+
+    /// Deadlines are absolute: a slow step (0.3 s at 1×, where steps are 0.04 s apart) is
+    /// caught up by the next ones, which do not sleep until the run is on time again.
+    #[test]
+    fn a_slow_step_is_caught_up() {
+        let clock = TestClock::new();
+        let mut pacer = Pacer::with_clock(Some(1.0), None, &clock);
+        let mut sleeps = Vec::new();
+        for step in 0..=20 {
+            if step == 6 {
+                clock.advance(Duration::from_millis(300));
+            }
+            let before = clock.slept();
+            pacer.pace(step as f64 * 0.04).unwrap();
+            sleeps.push((clock.slept() - before).as_secs_f64());
+        }
+        // steps 1–5 wait 40 ms each; step 6 arrives at 0.5 s, due at 0.24 s: steps 6–12
+        // (due at up to 0.48 s) do not wait, step 13 (due at 0.52 s) waits 20 ms
+        for (step, &s) in sleeps.iter().enumerate() {
+            let expected = match step {
+                1..=5 => 0.04,
+                6..=12 | 0 => 0.0,
+                13 => 0.02,
+                _ => 0.04,
+            };
+            assert!(
+                (s - expected).abs() < 2e-9,
+                "step {step}: slept {s} s, expected {expected}"
+            );
+        }
+        assert!(close(clock.elapsed(), 0.8), "{:?}", clock.elapsed());
+    }
+
+    /// A run at 4× takes a quarter of the time at 1×; without a factor, or with one so
+    /// small that its deadlines do not fit an `Instant`, the pacer never sleeps.
+    #[test]
+    fn the_factor_scales_the_run_and_no_factor_never_sleeps() {
+        let run = |factor: Option<f64>| {
+            let clock = TestClock::new();
+            let mut pacer = Pacer::with_clock(factor, None, &clock);
+            for step in 0..=25 {
+                pacer.pace(step as f64 * 0.04).unwrap();
+            }
+            let n = clock.sleeps.borrow().len();
+            (clock.elapsed().as_secs_f64(), n)
+        };
+        let (one, _) = run(Some(1.0));
+        let (four, _) = run(Some(4.0));
+        assert!(
+            (one - 1.0).abs() < 2e-9 && (four - 0.25).abs() < 2e-9,
+            "{one} s at 1×, {four} s at 4×"
+        );
+        assert_eq!(run(None), (0.0, 0));
+        assert_eq!(run(Some(1e-300)), (0.0, 0));
         assert_eq!(Pacer::new(Some(0.0), None).factor(), None);
+        assert_eq!(Pacer::new(Some(f64::NAN), None).factor(), None);
     }
 
+    /// `restart` makes the next step due at once and the clock start again from it.
     #[test]
-    fn a_set_cancel_flag_stops_the_run_within_a_check() {
-        let cancel = Cancel::new();
-        let mut pacer = Pacer::new(Some(1.0), Some(cancel.clone()));
+    fn restart_sets_the_clock_again() {
+        let clock = TestClock::new();
+        let mut pacer = Pacer::with_clock(Some(1.0), None, &clock);
         pacer.pace(0.0).unwrap();
-        let setter = cancel.clone();
-        let t = std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(100));
-            setter.set();
-        });
-        let start = Instant::now();
+        pacer.pace(5.0).unwrap();
+        assert!(close(clock.elapsed(), 5.0));
+        pacer.restart();
+        pacer.pace(0.0).unwrap();
+        assert!(
+            close(clock.elapsed(), 5.0),
+            "the first step after a restart is due at once"
+        );
+        pacer.pace(1.0).unwrap();
+        assert!(close(clock.elapsed(), 6.0), "{:?}", clock.elapsed());
+    }
+
+    /// With a cancel flag the pacer sleeps at most `CANCEL_CHECK` at a time and stops at
+    /// the first check after the flag is set: here after the third sleep, 150 ms into a
+    /// 10 s wait. A flag set before a step stops it without a sleep.
+    #[test]
+    fn a_set_cancel_flag_stops_the_run_at_the_next_check() {
+        let cancel = Cancel::new();
+        let clock = TestClock {
+            cancel_after: Some((3, cancel.clone())),
+            ..TestClock::new()
+        };
+        let mut pacer = Pacer::with_clock(Some(1.0), Some(cancel.clone()), &clock);
+        pacer.pace(0.0).unwrap();
         assert_eq!(pacer.pace(10.0), Err(CANCELLED.to_string()));
-        assert!(start.elapsed() < Duration::from_secs(1));
-        t.join().unwrap();
+        assert_eq!(*clock.sleeps.borrow(), vec![CANCEL_CHECK; 3]);
+        assert_eq!(pacer.pace(20.0), Err(CANCELLED.to_string()));
+        assert_eq!(clock.sleeps.borrow().len(), 3, "no sleep once cancelled");
         cancel.reset();
         assert!(!cancel.is_set());
+        let mut unpaced = Pacer::with_clock(None, Some(cancel.clone()), &clock);
+        assert_eq!(unpaced.pace(1.0), Ok(()));
+        cancel.set();
+        assert_eq!(unpaced.pace(2.0), Err(CANCELLED.to_string()));
     }
 
     #[test]

@@ -342,14 +342,17 @@ fn realtime_paces_a_one_second_run_at_wall_clock_speed() {
         assert!(status.success());
         (wall, deterministic_metrics(&metrics))
     };
+    // A smoke test of the wall clock only: the pacer's deadlines, catching up, factors
+    // and cancellation are tested against a test clock in `src/live.rs`. Sleeps never end
+    // early, so the paced run takes at least its simulated time (the steps run from 0 to
+    // at least 0.96 s); the upper bound only says the run was paced about once, not ten
+    // times over (a shared 2-core machine makes anything tighter flaky).
     let (paced, paced_metrics) = run(&["--realtime", "1"], "paced");
-    eprintln!("a 1 s run at --realtime 1 took {paced:.3} s of wall time");
-    assert!((0.8..3.0).contains(&paced), "{paced} s");
     let (fast, fast_metrics) = run(&[], "fast");
-    assert!(fast < paced, "unpaced {fast} s, paced {paced} s");
+    eprintln!("a 1 s run at --realtime 1 took {paced:.3} s of wall time, unpaced {fast:.3} s");
+    assert!(paced >= 0.96, "{paced} s");
+    assert!(paced < fast + 5.0, "paced {paced} s, unpaced {fast} s");
     assert_eq!(paced_metrics, fast_metrics, "pacing changes no result");
-    let (double, _) = run(&["--realtime", "4"], "double");
-    assert!(double < paced, "at 4x {double} s, at 1x {paced} s");
 }
 
 #[test]
