@@ -1307,7 +1307,7 @@ fn ibvs_and_two_and_half_d_converge_on_the_free_flyer_from_twenty_random_starts(
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(77);
     let desired = Pose::from_parts(Translation3::new(0.01, -0.02, -0.5), UnitQuaternion::identity());
     let mut steps: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-    let mut done = 0;
+    let (mut done, mut redrawn) = (0, 0);
     while done < 20 {
         // a start within 8 cm and 40° of the desired pose, the whole cube in view
         let axis = nalgebra::Vector3::new(
@@ -1329,8 +1329,19 @@ fn ibvs_and_two_and_half_d_converge_on_the_free_flyer_from_twenty_random_starts(
         v["pbvs"]["start"] = json!({ "flange": pose_spec(&start) });
         v["pbvs"]["max_steps"] = json!(1000);
         with_law_runs(&mut v, &["ibvs", "ibvs-mean", "ibvs-desired", "2.5d"]);
-        let Ok(s) = Scenario::from_json(&v.to_string(), "<test>") else {
-            continue; // the cube not wholly in view from this start: draw again
+        let s = match Scenario::from_json(&v.to_string(), "<test>") {
+            Ok(s) => s,
+            // the cube not wholly in view from this start: draw again; any other
+            // rejection is a failure
+            Err(e) if e.field == "pbvs.start" && e.message.contains("in view") => {
+                // measured: 3 redrawn for 20 kept (13 % of the draws); 10 is 4 standard
+                // errors above, so a change that puts the cube out of view far more
+                // often fails instead of being drawn around
+                redrawn += 1;
+                assert!(redrawn <= 10, "{redrawn} starts redrawn for {done} kept");
+                continue;
+            }
+            Err(e) => panic!("start {done}: {e}"),
         };
         done += 1;
         let (_, runs) = simulate(&s);
@@ -1345,7 +1356,7 @@ fn ibvs_and_two_and_half_d_converge_on_the_free_flyer_from_twenty_random_starts(
             steps.entry(name.to_string()).or_default().push(run.steps.len());
         }
     }
-    eprintln!("the free flyer, 20 random starts (±8 cm, ≤ 40°), noise-free, steps to 1 mm / 0.1° on 3 frames:");
+    eprintln!("the free flyer, 20 random starts (±8 cm, ≤ 40°), noise-free, steps to 1 mm / 0.1° on 3 frames ({redrawn} redrawn):");
     for (name, v) in &steps {
         eprintln!(
             "  {name:<16} median {:>5.1}  max {:>3}",

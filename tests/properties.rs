@@ -277,31 +277,67 @@ proptest! {
         }
     }
 
-    /// Every estimator under random pixel noise and outliers: a finite pose or an
-    /// error, never a panic; the EKF stays finite over a whole sequence. A frame
-    /// without outliers is well-posed (the cube 0.3–3 m away, σ ≤ 5 px): on it every
-    /// method but IPPE must succeed, and IPPE must refuse the cube (`NotPlanar`) on
-    /// every frame. (Measured on 2026-12-15 over 400 such cases of 20 frames: all seven
-    /// solved each of the 839 clean frames; of the 6363 frames with two or more
-    /// outliers, SQPnP failed 1117 (`BehindCamera`), RANSAC 3848 (`Degenerate`), POSIT
-    /// 131, EPnP 86, the EKF 14. RANSAC's and SQPnP's failures, split by cause on 40 000
-    /// frames drawn this way, are in the README's outlier section: most have five or more
-    /// outliers among the 8 points, or σ above what the 4 px threshold admits.)
-    #[test]
-    fn noise_and_outliers_never_give_nan(
-        sigma in 0.0..5.0f64, fraction in 0.0..1.0f64, offset in 0.0..500.0f64,
-        z in 0.3..3.0f64, seed in any::<u64>(),
-    ) {
+}
+
+/// The outlier fraction of [`noise_and_outliers_never_give_nan`]: 0 (every frame clean),
+/// uniform on [0, 0.25) or uniform on [0.25, 1), each with probability ⅓. A frame of the
+/// cube's 8 points is clean with probability (1 − f)⁸: ⅓·(1 + 0.411 + 0.011) = 47 % of
+/// the frames on average, against 1/9 = 11 % with f uniform on [0, 1); the rest have
+/// outliers, few or many.
+fn outlier_fraction() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(0.0), 0.0..0.25f64, 0.25..1.0f64]
+}
+
+/// Every estimator under random pixel noise and outliers: a finite pose or an error,
+/// never a panic; the EKF stays finite over a whole sequence. A frame without outliers
+/// is well-posed (the cube 0.3–3 m away, σ ≤ 5 px): on it every method but IPPE must
+/// succeed, RANSAC up to σ = 4 px (its inlier threshold: above it, fewer than 4 of the 8
+/// points may fall within the threshold of any pose, and it finds no consensus), and IPPE
+/// must refuse the cube (`NotPlanar`) on every frame. The frames drawn are counted: at
+/// least a quarter must be clean and a quarter have outliers (expected 47 % and 53 %, see
+/// [`outlier_fraction`]; 404 and 556 of 960 here).
+///
+/// Measured over 400 such cases of 20 frames (2026-12-21): of the 3551 clean frames, all
+/// seven solved each one but RANSAC two, at σ = 4.6 and 5.0 px ("no consensus"); of the
+/// 3383 frames with two or more outliers, RANSAC failed 1791 (`Degenerate`), SQPnP 533
+/// (`BehindCamera`), POSIT 50, EPnP 34, the EKF 10. With the fraction uniform on [0, 1)
+/// instead, the same 400 cases draw 940 clean frames (12 %) and RANSAC failed on none of
+/// them. RANSAC's and SQPnP's failures, split by cause on 40 000 frames drawn with the
+/// uniform fraction, are in the README's outlier section: most have five or more
+/// outliers among the 8 points, or σ above what the 4 px threshold admits.
+#[test]
+fn noise_and_outliers_never_give_nan() {
+    use proptest::test_runner::{contextualize_config, TestRunner};
+    let frames = std::cell::Cell::new((0usize, 0usize));
+    let ransac_threshold = vservo::estimate::RansacParams::default().threshold_px;
+    let strategy = (
+        0.0..5.0f64,
+        outlier_fraction(),
+        0.0..500.0f64,
+        0.3..3.0f64,
+        any::<u64>(),
+    );
+    let mut runner = TestRunner::new(contextualize_config(seeded(48)));
+    let result = runner.run(&strategy, |(sigma, fraction, offset, z, seed)| {
         let object = Target::cube(0.1).points3();
         let k = Camera::default().intrinsics();
-        let noise = ImageNoise { sigma, outlier_fraction: fraction, outlier_offset_px: offset };
-        let p = path([0.0, 0.0, z], [0.02, 0.02, 0.05, 10.0, 10.0, 10.0], [7.0, 8.0, 9.0, 10.0, 11.0, 12.0], [0.0; 6]);
+        let noise = ImageNoise {
+            sigma,
+            outlier_fraction: fraction,
+            outlier_offset_px: offset,
+        };
+        let p = path(
+            [0.0, 0.0, z],
+            [0.02, 0.02, 0.05, 10.0, 10.0, 10.0],
+            [7.0, 8.0, 9.0, 10.0, 11.0, 12.0],
+            [0.0; 6],
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut estimators: Vec<(Method, Box<dyn PoseEstimator>)> = Method::ALL
             .iter()
             .map(|&m| (m, make_estimator(m, &EstimatorParams::default(), 0.04)))
             .collect();
-        let (mut clean_frames, mut solved_clean) = (0, 0);
+        let (mut clean_frames, mut solved_clean, mut excused) = (0, 0, 0);
         for step in 0..20 {
             let truth = p.camera_from_target(step as f64 * 0.04);
             let mut outliers = 0;
@@ -325,14 +361,32 @@ proptest! {
                     Err(err) if *m == Method::Ippe => {
                         prop_assert_eq!(err, vservo::estimate::EstimateError::NotPlanar { method: "ippe" });
                     }
+                    Err(_) if *m == Method::Ransac && outliers == 0 && sigma > ransac_threshold => {
+                        excused += 1;
+                    }
                     Err(err) => {
-                        prop_assert!(outliers > 0, "{m} failed on a frame without outliers (step {step}): {err}");
+                        prop_assert!(
+                            outliers > 0,
+                            "{m} failed on a frame without outliers (step {step}, σ {sigma} px): {err}"
+                        );
                     }
                 }
             }
         }
-        prop_assert_eq!(solved_clean, 7 * clean_frames);
+        prop_assert_eq!(solved_clean + excused, 7 * clean_frames);
+        let (clean, total) = frames.get();
+        frames.set((clean + clean_frames, total + 20));
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    let (clean, total) = frames.get();
+    eprintln!("{clean} clean frames of {total}");
+    assert!(
+        4 * clean >= total && 4 * (total - clean) >= total,
+        "{clean} clean frames of {total}"
+    );
 }
 
 /// Errors grow with pixel noise and with outliers, for every estimator but RANSAC: the

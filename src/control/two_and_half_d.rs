@@ -86,12 +86,15 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// ė = −λ·e to first order, from random poses (the target in front of both cameras).
+    /// Draws with the target less than 0.1 m in front of the current camera are skipped,
+    /// counted and bounded (`skip`).
     #[test]
     fn task_error_decays_exponentially_to_first_order() {
         let mut rng = ChaCha8Rng::seed_from_u64(51);
         let gain = Gain::Constant(1.0);
         let h = 1e-7;
-        for _ in 0..50 {
+        let (mut tested, mut skipped) = (0, 0);
+        while tested < 50 {
             let mount = random_pose(&mut rng, 0.1, 1.0);
             let desired = random_pose(&mut rng, 0.5, 3.0);
             let ahead = Pose::translation(0.05, -0.02, 0.6);
@@ -102,8 +105,10 @@ mod tests {
             let current = desired * random_pose(&mut rng, 0.1, 2.5);
             let a_in = scene.inputs(&current, &desired);
             if a_in.camera_from_target.translation.vector.z < 0.1 {
+                skip(&mut skipped, 50);
                 continue;
             }
+            tested += 1;
             let a = compute(&a_in, &gain);
             let mut flyer = FreeFlyer::new(current);
             flyer.integrate(&a.flange_twist_base, h).unwrap();
@@ -114,6 +119,18 @@ mod tests {
             let rate = (e1 - e0) / h;
             assert!((rate + e0).norm() < 1e-5 * (1.0 + e0.norm()), "{rate} vs {e0}");
         }
+        eprintln!("{skipped} draws skipped for 50 tested");
+    }
+
+    /// Counts a draw skipped because the target is behind or too close to the current
+    /// camera, and fails when more draws were skipped than `wanted` are tested: at most
+    /// half the draws may be skipped. Measured: 21 skipped for 50 tested and 4 for 20
+    /// (26 % of the draws pooled); half is 5 and 4 standard errors above it for these
+    /// two tests' sizes. A change that puts the target behind the camera more often (a
+    /// wrong composition of the poses) then fails instead of being drawn around.
+    fn skip(skipped: &mut usize, wanted: usize) {
+        *skipped += 1;
+        assert!(*skipped <= wanted, "{skipped} draws skipped, for {wanted} to test");
     }
 
     /// From 20 random poses (up to 2.5 rad away, the target ahead), 400 steps of
@@ -122,7 +139,7 @@ mod tests {
     fn converges_with_a_free_flyer_from_random_poses() {
         let mut rng = ChaCha8Rng::seed_from_u64(52);
         let gain = Gain::Constant(2.0);
-        let mut tried = 0;
+        let (mut tried, mut skipped) = (0, 0);
         while tried < 20 {
             let mount = random_pose(&mut rng, 0.1, 1.0);
             let desired = random_pose(&mut rng, 0.5, 3.0);
@@ -135,6 +152,7 @@ mod tests {
             };
             let current = desired * random_pose(&mut rng, 0.1, 2.5);
             if scene.inputs(&current, &desired).camera_from_target.translation.vector.z < 0.1 {
+                skip(&mut skipped, 20);
                 continue;
             }
             tried += 1;
@@ -146,6 +164,7 @@ mod tests {
             let d = desired.inverse() * flyer.base_from_flange;
             assert!(d.translation.vector.norm() < 1e-9 && d.rotation.angle() < 1e-9, "{d}");
         }
+        eprintln!("{skipped} draws skipped for 20 tried");
     }
 
     /// The reference point's image goes in a straight line: with a small period its
