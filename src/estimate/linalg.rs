@@ -569,6 +569,35 @@ mod tests {
         }
     }
 
+    /// The skip of rotations at rounding level is relative to the matrix's own norm:
+    /// scaled by 1e-20 or 1e20, the eigenvalues scale with it and the eigenvectors stay.
+    /// (A threshold against an absolute number instead skipped every rotation of the
+    /// small matrix: a surviving mutant, the norm's e·e replaced by e/e.)
+    #[test]
+    fn jacobi_is_scale_invariant() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..20 {
+            let g = Matrix4::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let a = g * g.transpose();
+            let mut reference: Vec<f64> = a.symmetric_eigenvalues().iter().copied().collect();
+            reference.sort_by(f64::total_cmp);
+            for scale in [1e-20, 1e20] {
+                let (values, v) = jacobi4(to_array(&(a * scale)));
+                for i in 0..4 {
+                    assert!(
+                        (values[i] / scale - reference[i]).abs() < 1e-12,
+                        "scale {scale}: {} against {}",
+                        values[i] / scale,
+                        reference[i]
+                    );
+                }
+                let v = Matrix4::from_fn(|r, c| v[r][c]);
+                let d = Matrix4::from_diagonal(&nalgebra::Vector4::from(values)) / scale;
+                assert!((v * d * v.transpose() - a).norm() < 1e-12, "scale {scale}");
+            }
+        }
+    }
+
     #[test]
     fn normal_least_squares_fits_an_overdetermined_system() {
         // y = 2 − 3x + 0.5x², sampled at five points without noise: the exact coefficients
