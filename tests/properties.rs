@@ -235,8 +235,12 @@ proptest! {
     #![proptest_config(seeded(48))]
 
     /// The EKF on a random smooth 6-DOF path (noise-free images, R matched to them):
-    /// after a second of tracking it stays within 2 mm and 0.2° of the truth; with
-    /// 1 px noise and the paper's R, within 2 cm and 2°, and always finite.
+    /// after a second of tracking it stays within 40 µm and 0.01° of the truth; with
+    /// 1 px noise and the paper's R, within 2 cm and 2° at every step and 6 mm and 1.2°
+    /// RMS over the path, and always finite. Measured over these 48 paths (steps 25–99):
+    /// noise-free, at most 13.3 µm and 0.0032°; with noise, at most 12.3 mm and 1.36° at a
+    /// step, and a path's RMS at most 3.8 mm and 0.77° (median 2.1 mm, 0.43°). The bounds
+    /// are 1.5–3.1× those.
     #[test]
     fn ekf_tracks_a_random_smooth_path(
         x in -0.05..0.05f64, y in -0.05..0.05f64, z in 0.45..0.8f64,
@@ -250,7 +254,11 @@ proptest! {
         let object = Target::cube(0.1).points3();
         let k = Camera::default().intrinsics();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for (r, sigma, tol_t, tol_r) in [(1.0, 0.0, 2e-3, 0.2f64.to_radians()), (1000.0, 1.0, 2e-2, 2f64.to_radians())] {
+        for (r, sigma, tol_t, tol_r, rms_t, rms_r) in [
+            (1.0, 0.0, 40e-6, 0.01f64.to_radians(), f64::INFINITY, f64::INFINITY),
+            (1000.0, 1.0, 2e-2, 2f64.to_radians(), 6e-3, 1.2f64.to_radians()),
+        ] {
+            let mut sum_sq = (0.0, 0.0);
             let mut ekf = Ekf::new(EkfParams { r, ..EkfParams::default() }, 0.04);
             let noise = ImageNoise::gaussian(sigma);
             for step in 0..100 {
@@ -261,36 +269,75 @@ proptest! {
                 if step >= 25 {
                     let (dt, dr) = pose_distance(&est.camera_from_target, &truth);
                     prop_assert!(dt < tol_t && dr < tol_r, "r {r} sigma {sigma} step {step}: {dt} m {} deg", dr.to_degrees());
+                    sum_sq = (sum_sq.0 + dt * dt, sum_sq.1 + dr * dr);
                 }
             }
+            let (t, rot) = ((sum_sq.0 / 75.0).sqrt(), (sum_sq.1 / 75.0).sqrt());
+            prop_assert!(t < rms_t && rot < rms_r, "r {r} sigma {sigma}: RMS {t} m {} deg", rot.to_degrees());
         }
     }
 
-    /// Every estimator under random pixel noise and outliers: a finite pose or an
-    /// error, never a panic; the EKF stays finite over a whole sequence. A frame
-    /// without outliers is well-posed (the cube 0.3–3 m away, σ ≤ 5 px): on it every
-    /// method but IPPE must succeed, and IPPE must refuse the cube (`NotPlanar`) on
-    /// every frame. (Measured on 2026-12-15 over 400 such cases of 20 frames: all seven
-    /// solved each of the 839 clean frames; of the 6363 frames with two or more
-    /// outliers, SQPnP failed 1117 (`BehindCamera`), RANSAC 3848 (`Degenerate`), POSIT
-    /// 131, EPnP 86, the EKF 14. RANSAC's and SQPnP's failures, split by cause on 40 000
-    /// frames drawn this way, are in the README's outlier section: most have five or more
-    /// outliers among the 8 points, or σ above what the 4 px threshold admits.)
-    #[test]
-    fn noise_and_outliers_never_give_nan(
-        sigma in 0.0..5.0f64, fraction in 0.0..1.0f64, offset in 0.0..500.0f64,
-        z in 0.3..3.0f64, seed in any::<u64>(),
-    ) {
+}
+
+/// The outlier fraction of [`noise_and_outliers_never_give_nan`]: 0 (every frame clean),
+/// uniform on [0, 0.25) or uniform on [0.25, 1), each with probability ⅓. A frame of the
+/// cube's 8 points is clean with probability (1 − f)⁸: ⅓·(1 + 0.411 + 0.011) = 47 % of
+/// the frames on average, against 1/9 = 11 % with f uniform on [0, 1); the rest have
+/// outliers, few or many.
+fn outlier_fraction() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(0.0), 0.0..0.25f64, 0.25..1.0f64]
+}
+
+/// Every estimator under random pixel noise and outliers: a finite pose or an error,
+/// never a panic; the EKF stays finite over a whole sequence. A frame without outliers
+/// is well-posed (the cube 0.3–3 m away, σ ≤ 5 px): on it every method but IPPE must
+/// succeed, RANSAC up to σ = 4 px (its inlier threshold: above it, fewer than 4 of the 8
+/// points may fall within the threshold of any pose, and it finds no consensus), and IPPE
+/// must refuse the cube (`NotPlanar`) on every frame. The frames drawn are counted: at
+/// least a quarter must be clean and a quarter have outliers (expected 47 % and 53 %, see
+/// [`outlier_fraction`]; 404 and 556 of 960 here).
+///
+/// Measured over 400 such cases of 20 frames (2026-12-21): of the 3551 clean frames, all
+/// seven solved each one but RANSAC two, at σ = 4.6 and 5.0 px ("no consensus"); of the
+/// 3383 frames with two or more outliers, RANSAC failed 1791 (`Degenerate`), SQPnP 533
+/// (`BehindCamera`), POSIT 50, EPnP 34, the EKF 10. With the fraction uniform on [0, 1)
+/// instead, the same 400 cases draw 940 clean frames (12 %) and RANSAC failed on none of
+/// them. RANSAC's and SQPnP's failures, split by cause on 40 000 frames drawn with the
+/// uniform fraction, are in the README's outlier section: most have five or more
+/// outliers among the 8 points, or σ above what the 4 px threshold admits.
+#[test]
+fn noise_and_outliers_never_give_nan() {
+    use proptest::test_runner::{contextualize_config, TestRunner};
+    let frames = std::cell::Cell::new((0usize, 0usize));
+    let ransac_threshold = vservo::estimate::RansacParams::default().threshold_px;
+    let strategy = (
+        0.0..5.0f64,
+        outlier_fraction(),
+        0.0..500.0f64,
+        0.3..3.0f64,
+        any::<u64>(),
+    );
+    let mut runner = TestRunner::new(contextualize_config(seeded(48)));
+    let result = runner.run(&strategy, |(sigma, fraction, offset, z, seed)| {
         let object = Target::cube(0.1).points3();
         let k = Camera::default().intrinsics();
-        let noise = ImageNoise { sigma, outlier_fraction: fraction, outlier_offset_px: offset };
-        let p = path([0.0, 0.0, z], [0.02, 0.02, 0.05, 10.0, 10.0, 10.0], [7.0, 8.0, 9.0, 10.0, 11.0, 12.0], [0.0; 6]);
+        let noise = ImageNoise {
+            sigma,
+            outlier_fraction: fraction,
+            outlier_offset_px: offset,
+        };
+        let p = path(
+            [0.0, 0.0, z],
+            [0.02, 0.02, 0.05, 10.0, 10.0, 10.0],
+            [7.0, 8.0, 9.0, 10.0, 11.0, 12.0],
+            [0.0; 6],
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut estimators: Vec<(Method, Box<dyn PoseEstimator>)> = Method::ALL
             .iter()
             .map(|&m| (m, make_estimator(m, &EstimatorParams::default(), 0.04)))
             .collect();
-        let (mut clean_frames, mut solved_clean) = (0, 0);
+        let (mut clean_frames, mut solved_clean, mut excused) = (0, 0, 0);
         for step in 0..20 {
             let truth = p.camera_from_target(step as f64 * 0.04);
             let mut outliers = 0;
@@ -314,14 +361,32 @@ proptest! {
                     Err(err) if *m == Method::Ippe => {
                         prop_assert_eq!(err, vservo::estimate::EstimateError::NotPlanar { method: "ippe" });
                     }
+                    Err(_) if *m == Method::Ransac && outliers == 0 && sigma > ransac_threshold => {
+                        excused += 1;
+                    }
                     Err(err) => {
-                        prop_assert!(outliers > 0, "{m} failed on a frame without outliers (step {step}): {err}");
+                        prop_assert!(
+                            outliers > 0,
+                            "{m} failed on a frame without outliers (step {step}, σ {sigma} px): {err}"
+                        );
                     }
                 }
             }
         }
-        prop_assert_eq!(solved_clean, 7 * clean_frames);
+        prop_assert_eq!(solved_clean + excused, 7 * clean_frames);
+        let (clean, total) = frames.get();
+        frames.set((clean + clean_frames, total + 20));
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    let (clean, total) = frames.get();
+    eprintln!("{clean} clean frames of {total}");
+    assert!(
+        4 * clean >= total && 4 * (total - clean) >= total,
+        "{clean} clean frames of {total}"
+    );
 }
 
 /// Errors grow with pixel noise and with outliers, for every estimator but RANSAC: the
