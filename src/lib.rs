@@ -36,6 +36,7 @@ pub mod record;
 pub mod robot;
 pub mod scenario;
 pub mod sim;
+pub mod stats;
 pub mod study;
 pub mod target;
 pub mod trace;
