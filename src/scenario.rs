@@ -232,6 +232,10 @@ pub struct PbvsSpec {
     /// Stop when the control error is below both (m, degrees).
     #[serde(default)]
     pub tolerances: TolerancesSpec,
+    /// What counts as success: the true pose at the stop within these of the true desired
+    /// pose (m, degrees; each defaults to the pose tolerance of `tolerances`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_tolerances: Option<TrueTolerancesSpec>,
     /// Stop after this many steps at the most.
     #[serde(default = "default_max_steps")]
     pub max_steps: usize,
@@ -292,6 +296,7 @@ impl PbvsSpec {
             gain: Default::default(),
             solver: Default::default(),
             tolerances: TolerancesSpec::default(),
+            true_tolerances: None,
             max_steps: default_max_steps(),
             include_truth: false,
         }
@@ -326,6 +331,19 @@ impl Default for TolerancesSpec {
             consecutive_frames: crate::control::DEFAULT_CONSECUTIVE_FRAMES,
         }
     }
+}
+
+/// The true tolerances in scenario units: how close to the true desired pose the camera
+/// must end for a run to count as a success, whatever its law's own stop test said.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrueTolerancesSpec {
+    /// Translation (m; default: `tolerances.translation_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub translation_m: Option<f64>,
+    /// Rotation (degrees; default: `tolerances.rotation_deg`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_deg: Option<f64>,
 }
 
 fn default_period() -> f64 {

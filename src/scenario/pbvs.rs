@@ -128,6 +128,8 @@ pub struct ResolvedPbvs {
     pub solver: JointRateSolver,
     /// Stopping tolerances.
     pub tolerances: Tolerances,
+    /// The tolerances of success, on the true pose.
+    pub true_tolerances: TrueTolerances,
     /// The step limit.
     pub max_steps: usize,
     /// Desired images averaged before the desired pose is estimated.
@@ -209,6 +211,7 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
         };
         field_err(file, field, e.to_string())
     })?;
+    let true_tolerances = true_tolerances(spec, file)?;
     if spec.max_steps == 0 || spec.max_steps > MAX_STEPS {
         return Err(field_err(
             file,
@@ -289,8 +292,55 @@ pub fn resolve(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<Resol
         gain: spec.gain,
         solver: spec.solver,
         tolerances,
+        true_tolerances,
         max_steps: spec.max_steps,
         desired_frames,
+    })
+}
+
+/// How close to the true desired pose a run must end to be a success: the camera's
+/// distance (m) and angle (rad) from where it sees the target at the true desired pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueTolerances {
+    /// Translation (m).
+    pub translation_m: f64,
+    /// Rotation (rad).
+    pub rotation_rad: f64,
+}
+
+impl TrueTolerances {
+    /// True when a true error of `translation_m` and `rotation_rad` is within both.
+    pub fn within(&self, translation_m: f64, rotation_rad: f64) -> bool {
+        translation_m <= self.translation_m && rotation_rad <= self.rotation_rad
+    }
+}
+
+impl Default for TrueTolerances {
+    /// The default pose tolerances, 1 mm and 0.1°.
+    fn default() -> Self {
+        let t = Tolerances::default();
+        TrueTolerances {
+            translation_m: t.translation_m,
+            rotation_rad: t.rotation_rad,
+        }
+    }
+}
+
+fn true_tolerances(spec: &PbvsSpec, file: &str) -> Result<TrueTolerances, ScenarioError> {
+    let given = spec.true_tolerances.unwrap_or_default();
+    let translation_m = given.translation_m.unwrap_or(spec.tolerances.translation_m);
+    let rotation_deg = given.rotation_deg.unwrap_or(spec.tolerances.rotation_deg);
+    for (v, field) in [
+        (translation_m, "pbvs.true_tolerances.translation_m"),
+        (rotation_deg, "pbvs.true_tolerances.rotation_deg"),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(field_err(file, field, format!("expected a positive number, got {v}")));
+        }
+    }
+    Ok(TrueTolerances {
+        translation_m,
+        rotation_rad: rotation_deg.to_radians(),
     })
 }
 

@@ -3,6 +3,7 @@
 
 use crate::estimate::Method;
 use crate::geometry::{pose_vector_error, vector_from_pose, Pose};
+use crate::scenario::pbvs::TrueTolerances;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -227,6 +228,22 @@ pub struct PbvsRunMetrics {
     /// The true error at the stop: the angle of the flange from its true desired pose
     /// (degrees).
     pub final_flange_error_deg: f64,
+    /// The true error at the stop, against the true desired pose: the distance (mm) of the
+    /// camera from where it sees the target at the true desired pose (the camera's pose
+    /// relative to the target, not the flange's in the base frame).
+    #[serde(default)]
+    pub final_true_error_mm: f64,
+    /// The angle (degrees) between the camera's true orientation and its true desired one.
+    #[serde(default)]
+    pub final_true_error_deg: f64,
+    /// The first time (s) after which the true error stayed within the true tolerances
+    /// (`pbvs.true_tolerances`) until the run ended; `null` if it never did.
+    #[serde(default)]
+    pub time_to_true_tolerance_s: Option<f64>,
+    /// Success: the final true error within the true tolerances (whatever the law's own
+    /// stop test said; `converged` is that test).
+    #[serde(default)]
+    pub success: bool,
     /// The desired-pose bias: how far the desired pose the controller uses (estimated from
     /// the desired image or images) is from the true one — the distance between the
     /// target's positions in the camera frame (mm); 0 with the truth in the loop.
@@ -339,8 +356,23 @@ pub struct PbvsAccumulator {
     times: Vec<u64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// The tolerances of success and, this run, the true desired pose of the camera in the
+    /// target's frame and the time since which the true error has been within them.
+    true_tolerances: TrueTolerances,
+    true_desired_camera_from_target: Option<Pose>,
+    within_since: Option<f64>,
+    last_true_error: Option<(f64, f64)>,
     /// The finished runs.
     pub runs: Vec<PbvsRunMetrics>,
+}
+
+/// The camera's true error against its true desired pose, from the true poses of the
+/// target in the camera frame: its distance (m) and angle (rad).
+pub fn true_camera_error(camera_from_target: &Pose, true_desired_camera_from_target: &Pose) -> (f64, f64) {
+    crate::geometry::pose_distance(
+        &camera_from_target.inverse(),
+        &true_desired_camera_from_target.inverse(),
+    )
 }
 
 impl PbvsAccumulator {
@@ -351,6 +383,13 @@ impl PbvsAccumulator {
             upper,
             ..Default::default()
         }
+    }
+
+    /// Judge success and the time to true tolerance against these (default: 1 mm, 0.1°;
+    /// a scenario's are its `PbvsSetup::true_tolerances`).
+    pub fn with_true_tolerances(mut self, t: TrueTolerances) -> Self {
+        self.true_tolerances = t;
+        self
     }
 
     /// Measure the features' margins to the border of an image of this size (px).
@@ -384,6 +423,10 @@ impl PbvsAccumulator {
             duration_s: 0.0,
             final_flange_error_mm: 0.0,
             final_flange_error_deg: 0.0,
+            final_true_error_mm: 0.0,
+            final_true_error_deg: 0.0,
+            time_to_true_tolerance_s: None,
+            success: false,
             desired_pose_bias_mm: bias_m * 1000.0,
             desired_pose_bias_deg: bias_rad.to_degrees(),
             final_control_error_mm: 0.0,
@@ -406,6 +449,9 @@ impl PbvsAccumulator {
         });
         self.sum_sq = (0.0, 0.0, 0);
         self.times.clear();
+        self.true_desired_camera_from_target = Some(run.true_desired_camera_from_target);
+        self.within_since = None;
+        self.last_true_error = None;
     }
 
     /// A step was simulated.
@@ -434,6 +480,16 @@ impl PbvsAccumulator {
         m.duration_s = s.time;
         m.final_flange_error_mm = s.true_error.0 * 1000.0;
         m.final_flange_error_deg = s.true_error.1.to_degrees();
+        let desired = self.true_desired_camera_from_target.unwrap_or_else(Pose::identity);
+        let (dt, dr) = true_camera_error(&s.camera_from_target, &desired);
+        self.last_true_error = Some((dt, dr));
+        m.final_true_error_mm = dt * 1000.0;
+        m.final_true_error_deg = dr.to_degrees();
+        if self.true_tolerances.within(dt, dr) {
+            self.within_since.get_or_insert(s.time);
+        } else {
+            self.within_since = None;
+        }
         if let Some(c) = &s.control {
             m.final_control_error_mm = c.translation_error_m * 1000.0;
             m.final_control_error_deg = c.rotation_error_rad.to_degrees();
@@ -481,6 +537,10 @@ impl PbvsAccumulator {
         if let Some(mut m) = self.current.take() {
             m.stop = end.stop.to_string();
             m.converged = end.stop == crate::sim::pbvs::StopReason::Converged;
+            m.time_to_true_tolerance_s = self.within_since;
+            m.success = self
+                .last_true_error
+                .is_some_and(|(dt, dr)| self.true_tolerances.within(dt, dr));
             let n = self.sum_sq.2.max(1) as f64;
             m.rms_estimation_error_mm = (self.sum_sq.0 / n).sqrt();
             m.rms_estimation_error_deg = (self.sum_sq.1 / n).sqrt();
@@ -540,6 +600,62 @@ mod tests {
             limit_excess_deg(10f64.to_radians(), -175f64.to_radians(), 175f64.to_radians()),
             0.0
         );
+    }
+
+    /// The time to true tolerance is the start of the last stretch within the true
+    /// tolerances that lasts to the end; success is the last step's true error within
+    /// them; the true error is the camera's from its true desired pose.
+    #[test]
+    fn the_time_to_true_tolerance_is_the_entry_into_the_last_stretch_within() {
+        use crate::control::{features::Depth, ControlLaw};
+        use crate::sim::pbvs::{PbvsRun, PbvsRunEnd, PbvsRunStart, PbvsStep, PoseSource, StopReason};
+        let desired = Pose::translation(0.01, -0.02, 0.5);
+        let start = PbvsRunStart {
+            index: 0,
+            source: PoseSource::Truth,
+            run: PbvsRun::named_after_source(PoseSource::Truth, ControlLaw::Paper, Depth::default(), 0, false),
+            desired_observation: Default::default(),
+            desired_camera_from_target: desired,
+            true_desired_camera_from_target: desired,
+            desired_base_from_flange: Pose::identity(),
+        };
+        let run = |offsets_mm: &[f64], tolerance_mm: f64| {
+            let mut acc = PbvsAccumulator::new(Vec::new(), Vec::new()).with_true_tolerances(TrueTolerances {
+                translation_m: tolerance_mm * 1e-3,
+                rotation_rad: 0.1f64.to_radians(),
+            });
+            acc.run_start(&start);
+            for (k, &d) in offsets_mm.iter().enumerate() {
+                // the camera d mm along its x axis from its desired pose: the target seen
+                // d mm the other way
+                let step = PbvsStep {
+                    step: k,
+                    time: 0.04 * k as f64,
+                    camera_from_target: Pose::translation(-d * 1e-3, 0.0, 0.0) * desired,
+                    ..Default::default()
+                };
+                acc.step(&step);
+            }
+            acc.run_end(&PbvsRunEnd {
+                steps: offsets_mm.len(),
+                stop: StopReason::MaxSteps,
+            });
+            acc.runs.pop().unwrap()
+        };
+        let m = run(&[5.0, 0.5, 2.0, 0.5, 0.2], 1.0);
+        assert_eq!(m.time_to_true_tolerance_s, Some(0.04 * 3.0));
+        assert!(m.success && !m.converged);
+        assert!((m.final_true_error_mm - 0.2).abs() < 1e-9, "{}", m.final_true_error_mm);
+        assert!(m.final_true_error_deg.abs() < 1e-9);
+        // out again at the end: never stayed, no success
+        let m = run(&[0.5, 0.2, 3.0], 1.0);
+        assert_eq!((m.time_to_true_tolerance_s, m.success), (None, false));
+        // within from the first step
+        let m = run(&[0.5, 0.2, 0.1], 1.0);
+        assert_eq!(m.time_to_true_tolerance_s, Some(0.0));
+        // the tolerance decides: 2 mm takes the first step in
+        let m = run(&[1.5, 1.2], 2.0);
+        assert_eq!((m.time_to_true_tolerance_s, m.success), (Some(0.0), true));
     }
 
     /// The table a recording holds does not depend on the wall-clock timings, however wide

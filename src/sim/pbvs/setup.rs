@@ -39,6 +39,8 @@ pub struct PbvsSetup {
     pub solver: JointRateSolver,
     /// Stopping tolerances.
     pub tolerances: Tolerances,
+    /// The tolerances of success, on the true pose (the metrics' `success`).
+    pub true_tolerances: crate::scenario::pbvs::TrueTolerances,
     /// The step limit.
     pub max_steps: usize,
     /// Desired images averaged (pixel by pixel) before the desired pose is estimated.
@@ -63,6 +65,7 @@ pub fn setup(scenario: &Scenario, spec: &PbvsSpec, file: &str) -> Result<PbvsSet
         gain: r.gain,
         solver: r.solver,
         tolerances: r.tolerances,
+        true_tolerances: r.true_tolerances,
         max_steps: r.max_steps,
         desired_frames: r.desired_frames,
         runs: r.runs,
