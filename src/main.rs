@@ -563,8 +563,8 @@ fn execute(command: Command) -> Result<(), AppError> {
                     .map(|us| format!(", {us:.2} µs per step per core"))
                     .unwrap_or_default();
                 println!(
-                    "{} trials in {:.2} s on {} threads{per_step}",
-                    out.summary.trials, out.info.wall_time_s, out.info.threads
+                    "{} trials in {:.2} s on {} threads{per_step}; the comparisons from trials.csv in {:.2} s",
+                    out.summary.trials, out.info.wall_time_s, out.info.threads, out.info.compare_time_s
                 );
                 for p in [&out.trials_csv, &out.summary_json, &out.recording] {
                     println!("wrote {}", p.display());

@@ -245,10 +245,256 @@ fn a_noise_free_sweep_with_the_truth_converges_in_every_trial() {
     }
     for c in &summary.cells {
         let CellSummary::ClosedLoop(c) = c else { unreachable!() };
-        assert_eq!(c.success_rate, 1.0);
+        assert_eq!(c.converged_rate, 1.0);
+        // Wilson at 20 of 20
+        let [lo, hi] = c.converged_ci95.unwrap();
+        assert!((lo - 0.8388748419471808).abs() < 1e-15 && hi == 1.0, "{lo} {hi}");
         assert_eq!(c.stops.get("converged"), Some(&20));
         assert_eq!(c.final_error_histogram.counts.iter().sum::<u64>(), 20);
     }
+}
+
+/// Success and the time to true tolerance follow their definitions on every trial: success
+/// is the final true error within the true tolerances, the time is there exactly when the
+/// last step is within them, and no later than the last step; a loop cut off after 5 steps
+/// never gets there.
+#[test]
+fn success_and_the_time_to_true_tolerance_follow_the_true_error() {
+    let mut v = closed_loop(&["truth", "epnp"], &[0.0, 1.0], &[0.0], 10);
+    let s = sweep(&v);
+    let SweepGridRef::ClosedLoop(g) = grid(&s) else {
+        unreachable!()
+    };
+    let t = g.laws[0].1.true_tolerances;
+    // paper_pbvs_epnp.json sets no true tolerances: they are its pose tolerances
+    assert_eq!(t.translation_m, g.laws[0].1.tolerances.translation_m);
+    assert_eq!(t.rotation_rad, g.laws[0].1.tolerances.rotation_rad);
+    let (rows, summary) = run(&s, None);
+    let mut successes = 0;
+    for r in &rows {
+        let TrialOutcome::ClosedLoop(x) = &r.outcome else {
+            unreachable!()
+        };
+        let within = x.final_true_error.0 <= t.translation_m * 1e3 + 1e-9
+            && x.final_true_error.1 <= t.rotation_rad.to_degrees() + 1e-9;
+        assert_eq!(x.success, within, "trial {}: {x:?}", r.index);
+        assert_eq!(x.time_to_true_tolerance_s.is_some(), x.success, "trial {}", r.index);
+        if let Some(time) = x.time_to_true_tolerance_s {
+            assert!(
+                time >= 0.0 && time <= 0.04 * (x.steps - 1) as f64 + 1e-12,
+                "trial {}: {time}",
+                r.index
+            );
+        }
+        successes += usize::from(x.success);
+    }
+    let counted: u64 = summary
+        .cells
+        .iter()
+        .map(|c| match c {
+            CellSummary::ClosedLoop(c) => c.successes,
+            _ => 0,
+        })
+        .sum();
+    assert_eq!(counted as usize, successes);
+    assert!(successes > 0, "no trial succeeded");
+    v["max_steps"] = json!(5);
+    let (rows, _) = run(&sweep(&v), None);
+    for r in &rows {
+        let TrialOutcome::ClosedLoop(x) = &r.outcome else {
+            unreachable!()
+        };
+        assert!(
+            !x.success && !x.converged && x.time_to_true_tolerance_s.is_none(),
+            "{x:?}"
+        );
+    }
+    // a base scenario's own true tolerances are the sweep's
+    let mut base: Value =
+        serde_json::from_str(&std::fs::read_to_string(scenarios().join("paper_pbvs_epnp.json")).unwrap()).unwrap();
+    base["pbvs"]["true_tolerances"] = json!({"translation_m": 0.004});
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("base.json"), base.to_string()).unwrap();
+    let mut w = closed_loop(&["truth"], &[0.0], &[0.0], 2);
+    w["base"] = json!("base.json");
+    let spec = SweepSpec::from_json(&w.to_string(), "<test>").unwrap();
+    let s = Sweep::from_spec(spec, "<test>", dir.path()).unwrap();
+    let SweepGridRef::ClosedLoop(g) = grid(&s) else {
+        unreachable!()
+    };
+    assert_eq!(g.laws[0].1.true_tolerances.translation_m, 0.004);
+    assert_eq!(
+        g.laws[0].1.true_tolerances.rotation_rad, g.laws[0].1.tolerances.rotation_rad,
+        "the rotation defaults to the pose tolerance"
+    );
+    // and bad ones are refused naming the field
+    for (bad, field) in [
+        (json!({"translation_m": 0}), "pbvs.true_tolerances.translation_m"),
+        (json!({"rotation_deg": -1}), "pbvs.true_tolerances.rotation_deg"),
+        (json!({"rotation": 1}), "pbvs.true_tolerances.rotation"),
+    ] {
+        base["pbvs"]["true_tolerances"] = bad;
+        let e = Scenario::from_json(&base.to_string(), "b.json").unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
+}
+
+use vservo::sim::sweep::SweepGrid as SweepGridRef;
+fn grid(s: &Sweep) -> &SweepGridRef {
+    &s.grid
+}
+
+/// The first frame's image points — and the desired image — of trials that differ only in
+/// estimator or law are the same, point for point (common random numbers); they differ
+/// between starts and between noise levels.
+#[test]
+fn trials_that_differ_only_in_estimator_or_law_see_the_same_draws() {
+    let mut v = closed_loop(&["truth", "posit", "epnp", "ekf"], &[0.5, 2.0], &[0.0, 0.25], 3);
+    v["laws"] = json!(["paper", "c*Mc", "ibvs"]);
+    let s = sweep(&v);
+    // (noise, outliers, start) → the first frame and the desired image, from trial's run
+    let mut seen: Vec<((u64, u64, usize), (Vec<(f64, f64)>, Vec<(f64, f64)>, u64))> = Vec::new();
+    for index in 0..s.trials() {
+        let (cell, start) = s.locate(index);
+        let key = &s.cells[cell];
+        let scenario = s.trial_scenario(index).unwrap();
+        let setup = pbvs::setup(&scenario, scenario.pbvs.as_ref().unwrap(), "<trial>").unwrap();
+        let mut frames = FirstFrame::default();
+        pbvs::run_one(&scenario, &setup, 0, key.source, &mut frames).unwrap();
+        let draws = (frames.first.unwrap(), frames.desired.unwrap(), scenario.seed);
+        let group = (key.noise_px.to_bits(), key.outlier_fraction.to_bits(), start);
+        match seen.iter().find(|(g, _)| *g == group) {
+            Some((_, d)) => assert_eq!(d, &draws, "trial {index} ({key:?}) saw other draws"),
+            None => seen.push((group, draws)),
+        }
+    }
+    // 2 noise levels × 2 outlier fractions × 3 starts, each with draws of its own
+    assert_eq!(seen.len(), 12);
+    for (i, (a, x)) in seen.iter().enumerate() {
+        for (b, y) in &seen[i + 1..] {
+            assert_ne!(x.0, y.0, "{a:?} and {b:?} saw the same first frame");
+            assert_ne!(x.2, y.2);
+        }
+    }
+}
+
+/// Keeps the first frame's pixels and the desired image's.
+#[derive(Default)]
+struct FirstFrame {
+    first: Option<Vec<(f64, f64)>>,
+    desired: Option<Vec<(f64, f64)>>,
+}
+
+impl pbvs::PbvsObserver for FirstFrame {
+    fn run_start(&mut self, run: &pbvs::PbvsRunStart) -> Result<(), String> {
+        self.desired = Some(run.desired_observation.pixels.iter().map(|p| (p.x, p.y)).collect());
+        Ok(())
+    }
+    fn step(&mut self, _run: &pbvs::PbvsRunStart, step: &pbvs::PbvsStep) -> Result<(), String> {
+        if step.step == 0 {
+            self.first = Some(step.observation.pixels.iter().map(|p| (p.x, p.y)).collect());
+        }
+        Ok(())
+    }
+    fn run_end(&mut self, _run: &pbvs::PbvsRunStart, _end: &pbvs::PbvsRunEnd) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// The paired comparisons, read back from the CSV: one group per law, noise and outliers;
+/// McNemar's b and c are the discordant pairs counted from the rows; a failure ranks worst;
+/// Holm within each table; a truncated or foreign file is refused.
+#[test]
+fn paired_comparisons_count_the_pairs_from_trials_csv() {
+    let mut v = closed_loop(&["truth", "epnp", "ekf"], &[2.0], &[0.0, 0.1], 8);
+    v["max_steps"] = json!(120);
+    let s = sweep(&v);
+    let (rows, _) = run(&s, None);
+    let mut csv = Vec::new();
+    s.write_csv_header(&mut csv).unwrap();
+    rows.iter().for_each(|r| s.write_csv_row(&mut csv, r).unwrap());
+    let c = sweep::compare::compare(&s, &mut std::io::Cursor::new(&csv)).unwrap();
+    assert!(c.laws.is_empty(), "one law: nothing to compare");
+    assert_eq!(c.estimators.len(), 2);
+    let trial = |cell: usize, k: usize| match &rows[cell * 8 + k].outcome {
+        TrialOutcome::ClosedLoop(t) => t.clone(),
+        _ => unreachable!(),
+    };
+    for (g, group) in c.estimators.iter().enumerate() {
+        assert_eq!((group.pairs, group.outlier_fraction), (8, [0.0, 0.1][g]));
+        let names: Vec<&str> = group.tables.iter().map(|t| t.metric).collect();
+        assert_eq!(
+            names,
+            [
+                "converged",
+                "success",
+                "final_true_error_mm",
+                "final_true_error_deg",
+                "steps",
+                "time_to_true_tolerance_s"
+            ]
+        );
+        for table in &group.tables {
+            assert_eq!(table.rows.len(), 3);
+            let p: Vec<f64> = table.rows.iter().map(|r| r.p()).collect();
+            let holm = vservo::stats::holm_adjusted(&p);
+            for (r, h) in table.rows.iter().zip(holm) {
+                assert_eq!(r.p_holm(), h);
+            }
+        }
+        // the cells of this group: estimator-major, so truth g, epnp 2 + g, ekf 4 + g
+        let cells = [g, 2 + g, 4 + g];
+        for (row, (a, b)) in group.tables[0].rows.iter().zip([(0, 1), (0, 2), (1, 2)]) {
+            let sweep::compare::PairRow::McNemar(m) = row else {
+                panic!("converged is McNemar's")
+            };
+            let (mut x, mut y) = (0, 0);
+            for k in 0..8 {
+                let (p, q) = (trial(cells[a], k).converged, trial(cells[b], k).converged);
+                x += u64::from(p && !q);
+                y += u64::from(!p && q);
+            }
+            assert_eq!((m.test.b, m.test.c), (x, y), "{:?}", m.pair);
+            assert_eq!(m.test.p, vservo::stats::mcnemar_exact(x, y).p);
+        }
+        // steps: a trial that did not converge is a failure of that pair
+        for (row, (a, b)) in group.tables[4].rows.iter().zip([(0, 1), (0, 2), (1, 2)]) {
+            let sweep::compare::PairRow::Wilcoxon(w) = row else {
+                panic!("steps are Wilcoxon's")
+            };
+            let (mut first, mut second, mut both) = (0, 0, 0);
+            for k in 0..8 {
+                match (trial(cells[a], k).converged, trial(cells[b], k).converged) {
+                    (false, true) => first += 1,
+                    (true, false) => second += 1,
+                    (false, false) => both += 1,
+                    _ => {}
+                }
+            }
+            assert_eq!(
+                (w.first_only_failed, w.second_only_failed, w.both_failed),
+                (first, second, both)
+            );
+            assert_eq!(w.median_difference_pairs, 8 - first - second - both);
+        }
+    }
+    // the truth converges at 2 px where the estimators often do not: measured here
+    let table = c.table();
+    assert!(table.contains("truth vs epnp"), "{table}");
+    // a file cut short, or another sweep's, is refused
+    let cut = &csv[..csv.len() - 30];
+    let e = sweep::compare::compare(&s, &mut std::io::Cursor::new(cut)).unwrap_err();
+    assert!(e.contains("incomplete"), "{e}");
+    let short: Vec<u8> = csv[..csv.len() - 1]
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map(|i| csv[..=i].to_vec())
+        .unwrap();
+    let e = sweep::compare::compare(&s, &mut std::io::Cursor::new(&short)).unwrap_err();
+    assert!(e.contains("incomplete"), "{e}");
+    let other = sweep(&closed_loop(&["truth", "posit", "ekf"], &[2.0], &[0.0, 0.1], 8));
+    let e = sweep::compare::compare(&other, &mut std::io::Cursor::new(&csv)).unwrap_err();
+    assert!(e.contains("not this sweep's"), "{e}");
 }
 
 #[test]
@@ -501,17 +747,20 @@ mod command {
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(
             lines[0],
-            "estimator,law,noise_px,outlier_fraction,start,seed,converged,stop,steps,final_flange_error_mm,\
+            "estimator,law,noise_px,outlier_fraction,start,seed,converged,success,stop,steps,\
+             final_true_error_mm,final_true_error_deg,time_to_true_tolerance_s,final_flange_error_mm,\
              final_flange_error_deg,rms_estimation_error_mm,rms_estimation_error_deg,max_feature_excursion_px,\
              min_joint_margin_deg"
         );
         assert_eq!(lines.len(), 1 + 3 * 2 * 2 * 5);
         for (i, l) in lines[1..].iter().enumerate() {
             let cells: Vec<&str> = l.split(',').collect();
-            assert_eq!(cells.len(), 15, "row {i}: {l}");
+            assert_eq!(cells.len(), 19, "row {i}: {l}");
             assert!(["true", "false"].contains(&cells[6]), "row {i}: {l}");
+            assert!(["true", "false"].contains(&cells[7]), "row {i}: {l}");
             assert_eq!(cells[4], (i % 5).to_string());
-            assert!(cells[9].parse::<f64>().unwrap().is_finite());
+            assert!(cells[10].parse::<f64>().unwrap().is_finite());
+            assert!(cells[13].parse::<f64>().unwrap().is_finite());
         }
         // the same as the library's rows
         let s = Sweep::load(&file).unwrap();
@@ -531,9 +780,16 @@ mod command {
             "estimator",
             "law",
             "noise_px",
+            "converged_rate",
+            "converged_ci95",
             "success_rate",
+            "success_ci95",
             "steps_median",
+            "steps_median_ci95",
             "steps_p95",
+            "final_true_error_mm_median",
+            "final_true_error_mm_median_ci95",
+            "time_to_true_tolerance_s_median",
             "final_flange_error_mm_median",
             "final_flange_error_mm_p95",
             "rms_estimation_error_mm_median",
@@ -545,12 +801,29 @@ mod command {
         let ours: Value = serde_json::from_str(&serde_json::to_string(&summary).unwrap()).unwrap();
         let mut theirs = json.clone();
         theirs.as_object_mut().unwrap().remove("run");
+        // the comparisons are the second pass's, over the file written
+        let comparisons = theirs.as_object_mut().unwrap().remove("comparisons").unwrap();
         assert_eq!(ours, theirs);
+        let again = sweep::compare::compare(&s, &mut std::io::Cursor::new(csv.as_bytes())).unwrap();
+        let again: Value = serde_json::from_str(&serde_json::to_string(&again).unwrap()).unwrap();
+        assert_eq!(comparisons, again);
+        assert_eq!(comparisons["estimators"].as_array().unwrap().len(), 2 * 2);
         // the recording: a blueprint, a plot per series and noise level, the bound
         let rec = vservo::record::readback::read_recording(&out.join("t.rrd")).unwrap();
         assert!(rec.blueprints >= 1);
         let success = &rec.other_timelines["noise_mpx"]["/plots/o0/success_rate/posit"];
         assert_eq!(success.iter().map(|(t, _)| *t).collect::<Vec<_>>(), vec![0, 1000]);
+        // the interval's ends around each rate
+        let low = &rec.other_timelines["noise_mpx"]["/plots/o0/converged_rate/posit/ci95_low"];
+        let high = &rec.other_timelines["noise_mpx"]["/plots/o0/converged_rate/posit/ci95_high"];
+        let rate = &rec.other_timelines["noise_mpx"]["/plots/o0/converged_rate/posit"];
+        assert_eq!((low.len(), high.len()), (2, 2));
+        for i in 0..2 {
+            assert!(
+                low[i].1 <= rate[i].1 && rate[i].1 <= high[i].1,
+                "{low:?} {rate:?} {high:?}"
+            );
+        }
         let bound = &rec.other_timelines["noise_mpx"]["/plots/o0/estimation_error_mm/crlb"];
         assert_eq!(bound.len(), 2);
         assert!(

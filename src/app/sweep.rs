@@ -1,6 +1,7 @@
 //! `vservo sweep`: run a sweep into its output folder — `trials.csv` (streamed, one row
 //! per trial), `summary.json` and the summary recording `<name>.rrd` — each written under
-//! a temporary name and renamed when complete.
+//! a temporary name and renamed when complete. The paired comparisons of `summary.json`
+//! are a second pass over the finished `trials.csv` ([`sweep::compare`]).
 
 use super::AppError;
 use crate::files::{check_writable, temporary_path, PartFile};
@@ -18,6 +19,8 @@ pub struct SweepRunInfo {
     pub threads: usize,
     /// Wall time of the trials (s), writing the CSV included.
     pub wall_time_s: f64,
+    /// Wall time of the second pass, the paired comparisons from `trials.csv` (s).
+    pub compare_time_s: f64,
     /// Closed-loop steps simulated over all trials (0 for a pose-estimation sweep).
     pub steps_simulated: u64,
     /// Wall time per step times the threads (µs): what one step costs one core.
@@ -109,12 +112,20 @@ pub fn run_sweep_with(
     file.sync_all().map_err(io)?;
     drop(file);
     let wall_time_s = clock.elapsed().as_secs_f64();
+    // the second pass: the paired comparisons, from the file just written
+    let compare_clock = Instant::now();
+    let mut summary = summary;
+    let mut reader = std::io::BufReader::new(std::fs::File::open(&tmp).map_err(io)?);
+    summary.comparisons = Some(sweep::compare::compare(sweep, &mut reader).map_err(AppError::Run)?);
+    drop(reader);
+    let compare_time_s = compare_clock.elapsed().as_secs_f64();
     std::fs::rename(&tmp, &trials_csv).map_err(io)?;
     guard.keep();
     let threads_used = threads.unwrap_or_else(rayon::current_num_threads);
     let info = SweepRunInfo {
         threads: threads_used,
         wall_time_s,
+        compare_time_s,
         steps_simulated,
         core_time_per_step_us: (steps_simulated > 0)
             .then(|| wall_time_s * threads_used as f64 / steps_simulated as f64 * 1e6),

@@ -5,7 +5,9 @@
 //! millipixels (1000 = 1 px), since Rerun's plots run along a timeline. Entities:
 //! - `plots/<tab>/<metric>/<series>`: one series per estimator (and law, when the sweep
 //!   has several), with the Cramér–Rao bound as its own series `crlb` under the
-//!   estimation-error metrics;
+//!   estimation-error metrics; `…/<series>/ci95_low` and `ci95_high`: the ends of each
+//!   value's 95 % interval, thin lines in the series' colour (the rates' Wilson intervals,
+//!   the medians' from order statistics, the RMS errors' and ratios' CLT intervals);
 //! - `hist/<tab>/<series>/sigma_<σ in mpx>mpx`: the final flange error's distribution, one bar chart
 //!   per noise level, overlaid in one view per series (closed loop);
 //! - `meta/sweep`, `meta/summary`: the sweep file and a table of every cell.
@@ -162,48 +164,84 @@ fn in_series(s: &Series, k: &CellKey) -> bool {
     k.source == s.source && (s.law.is_none() || s.law == k.law)
 }
 
-/// The plots of each kind of sweep: (entity, title).
-const CLOSED_LOOP_PLOTS: [(&str, &str); 6] = [
-    ("success_rate", "success rate (%)"),
-    ("steps_median", "steps to converge (median of the converged)"),
-    ("final_flange_error_mm", "final true flange error (mm, median)"),
-    ("final_flange_error_deg", "final true flange error (°, median)"),
-    ("estimation_error_mm", "RMS estimation error (mm, median) and the CRLB"),
-    ("estimation_error_deg", "RMS estimation error (°, median) and the CRLB"),
+/// The plots of each kind of sweep: (entity, title). Every value is drawn with its 95 %
+/// interval as two thin lines of the series' colour (`…/<series>/ci95_low`, `ci95_high`):
+/// Wilson for the rates, order statistics for the medians, the CLT for the RMS errors.
+const CLOSED_LOOP_PLOTS: [(&str, &str); 8] = [
+    ("converged_rate", "converged: the law's stop test (%, 95 % CI)"),
+    (
+        "success_rate",
+        "success: final true error within the true tolerances (%, 95 % CI)",
+    ),
+    ("steps_median", "steps to converge (median of the converged, 95 % CI)"),
+    (
+        "time_to_true_tolerance",
+        "time to true tolerance (s, median of those that got there, 95 % CI)",
+    ),
+    ("final_true_error_mm", "final true error (mm, median, 95 % CI)"),
+    ("final_true_error_deg", "final true error (°, median, 95 % CI)"),
+    (
+        "estimation_error_mm",
+        "RMS estimation error (mm, median, 95 % CI) and the CRLB",
+    ),
+    (
+        "estimation_error_deg",
+        "RMS estimation error (°, median, 95 % CI) and the CRLB",
+    ),
 ];
 
 const POSE_PLOTS: [(&str, &str); 6] = [
-    ("translation_mm", "RMS translation error (mm) and the CRLB"),
-    ("rotation_deg", "RMS rotation error (°) and the CRLB"),
-    ("translation_ratio", "translation error ÷ CRLB"),
-    ("rotation_ratio", "rotation error ÷ CRLB"),
-    ("failure_rate", "failures (%)"),
+    ("translation_mm", "RMS translation error (mm, 95 % CI) and the CRLB"),
+    ("rotation_deg", "RMS rotation error (°, 95 % CI) and the CRLB"),
+    ("translation_ratio", "translation error ÷ CRLB (95 % CI)"),
+    ("rotation_ratio", "rotation error ÷ CRLB (95 % CI)"),
+    ("failure_rate", "failures (%, 95 % CI)"),
     ("translation_bias_mm", "translation bias ‖mean error‖ (mm)"),
 ];
 
-fn closed_loop_value(plot: &str, c: &ClosedLoopCell) -> Option<f64> {
+/// A plotted value and its 95 % interval.
+type Plotted = (Option<f64>, Option<[f64; 2]>);
+
+fn percent(rate: f64, ci: Option<[f64; 2]>) -> Plotted {
+    (Some(100.0 * rate), ci.map(|[a, b]| [100.0 * a, 100.0 * b]))
+}
+
+fn closed_loop_value(plot: &str, c: &ClosedLoopCell) -> Plotted {
     match plot {
-        "success_rate" => Some(100.0 * c.success_rate),
-        "steps_median" => c.steps_median.map(|s| s as f64),
-        "final_flange_error_mm" => c.final_flange_error_mm_median,
-        "final_flange_error_deg" => c.final_flange_error_deg_median,
-        "estimation_error_mm" => c.rms_estimation_error_mm_median,
-        "estimation_error_deg" => c.rms_estimation_error_deg_median,
-        _ => None,
+        "converged_rate" => percent(c.converged_rate, c.converged_ci95),
+        "success_rate" => percent(c.success_rate, c.success_ci95),
+        "steps_median" => (
+            c.steps_median.map(|s| s as f64),
+            c.steps_median_ci95.map(|[a, b]| [a as f64, b as f64]),
+        ),
+        "time_to_true_tolerance" => (
+            c.time_to_true_tolerance_s_median,
+            c.time_to_true_tolerance_s_median_ci95,
+        ),
+        "final_true_error_mm" => (c.final_true_error_mm_median, c.final_true_error_mm_median_ci95),
+        "final_true_error_deg" => (c.final_true_error_deg_median, c.final_true_error_deg_median_ci95),
+        "estimation_error_mm" => (c.rms_estimation_error_mm_median, c.rms_estimation_error_mm_median_ci95),
+        "estimation_error_deg" => (
+            c.rms_estimation_error_deg_median,
+            c.rms_estimation_error_deg_median_ci95,
+        ),
+        _ => (None, None),
     }
 }
 
-fn pose_value(plot: &str, c: &PoseCell) -> Option<f64> {
+fn pose_value(plot: &str, c: &PoseCell) -> Plotted {
     match plot {
-        "translation_mm" => c.rms_translation_mm,
-        "rotation_deg" => c.rms_rotation_deg,
-        "translation_ratio" => c.translation_ratio,
-        "rotation_ratio" => c.rotation_ratio,
-        "failure_rate" => Some(100.0 * c.failures as f64 / c.trials.max(1) as f64),
-        "translation_bias_mm" => c
-            .bias
-            .map(|b| (b.x_mm.powi(2) + b.y_mm.powi(2) + b.z_mm.powi(2)).sqrt()),
-        _ => None,
+        "translation_mm" => (c.rms_translation_mm, c.rms_translation_mm_ci95),
+        "rotation_deg" => (c.rms_rotation_deg, c.rms_rotation_deg_ci95),
+        "translation_ratio" => (c.translation_ratio, c.translation_ratio_ci95),
+        "rotation_ratio" => (c.rotation_ratio, c.rotation_ratio_ci95),
+        "failure_rate" => percent(c.failure_rate, c.failure_ci95),
+        "translation_bias_mm" => (
+            c.bias
+                .map(|b| (b.x_mm.powi(2) + b.y_mm.powi(2) + b.z_mm.powi(2)).sqrt()),
+            None,
+        ),
+        _ => (None, None),
     }
 }
 
@@ -274,7 +312,11 @@ pub fn blueprint(sweep: &Sweep) -> Blueprint {
                     .into()
             })
             .collect();
-        let plots_grid = Grid::new(views).with_grid_columns(3);
+        let columns = match sweep.grid {
+            SweepGrid::ClosedLoop(_) => 4,
+            SweepGrid::PoseEstimation(_) => 3,
+        };
+        let plots_grid = Grid::new(views).with_grid_columns(columns);
         let container: ContainerLike = match sweep.grid {
             SweepGrid::ClosedLoop(_) => {
                 let bars: Vec<ContainerLike> = series
@@ -324,7 +366,7 @@ pub fn record(sweep: &Sweep, summary: &SweepSummary, table: &str, sink: &Sink) -
             for s in &series {
                 let path = format!("plots/{}/{plot}/{}", tab.entity, s.entity());
                 style(rec, &path, &s.label(), s.color(), 2.0, s.marker())?;
-                let points: Vec<(f64, Option<f64>)> = cells
+                let values: Vec<(f64, Plotted)> = cells
                     .iter()
                     .filter(|c| in_series(s, cell_key(c)))
                     .map(|c| {
@@ -335,7 +377,19 @@ pub fn record(sweep: &Sweep, summary: &SweepSummary, table: &str, sink: &Sink) -
                         (cell_key(c).noise_px, v)
                     })
                     .collect();
+                let points: Vec<(f64, Option<f64>)> = values.iter().map(|&(n, (v, _))| (n, v)).collect();
                 send_series(rec, &path, &points)?;
+                // the interval's ends, thin, in the series' colour
+                if values.iter().any(|(_, (_, ci))| ci.is_some()) {
+                    for (end, name) in [(0, "ci95_low"), (1, "ci95_high")] {
+                        let ci_path = format!("{path}/{name}");
+                        let label = format!("{} 95 % CI", s.label());
+                        style(rec, &ci_path, &label, s.color(), 0.75, s.marker())?;
+                        let ends: Vec<(f64, Option<f64>)> =
+                            values.iter().map(|&(n, (_, ci))| (n, ci.map(|c| c[end]))).collect();
+                        send_series(rec, &ci_path, &ends)?;
+                    }
+                }
             }
             // the bound, as its own line
             let bound: Vec<(f64, Option<f64>)> = match (&sweep.grid, plot) {

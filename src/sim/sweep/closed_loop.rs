@@ -19,9 +19,10 @@ use crate::camera::Camera;
 use crate::geometry::{pose_distance, Pose};
 use crate::robot::{ArmRobot, RobotModel};
 use crate::scenario::{ConfigurationSpec, Scenario};
-use crate::sim::metrics::PbvsAccumulator;
+use crate::sim::metrics::{true_camera_error, PbvsAccumulator};
 use crate::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsStep, PoseSource, StopReason};
 use crate::sim::rng_from_seed;
+use crate::stats::MeanSquare;
 use nalgebra::Point3;
 use rand::Rng;
 use serde::Serialize;
@@ -36,8 +37,12 @@ pub const CSV_HEADER: &[&str] = &[
     "start",
     "seed",
     "converged",
+    "success",
     "stop",
     "steps",
+    "final_true_error_mm",
+    "final_true_error_deg",
+    "time_to_true_tolerance_s",
     "final_flange_error_mm",
     "final_flange_error_deg",
     "rms_estimation_error_mm",
@@ -58,13 +63,21 @@ pub const DESIRED_IMAGE_FAILED: &str = "desired-estimation-failed";
 /// What one closed-loop trial measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClosedLoopTrial {
-    /// True when the control error came within tolerance.
+    /// Converged: the law's own stop test fired (its control error within tolerance).
     pub converged: bool,
+    /// Success: the final true error within the true tolerances.
+    pub success: bool,
     /// Why it stopped: `converged`, `max-steps`, `features-lost`, `estimation-failed`,
     /// `robot-failed` or [`DESIRED_IMAGE_FAILED`].
     pub stop: &'static str,
     /// Steps simulated.
     pub steps: usize,
+    /// The true error at the stop: the camera's distance (mm) and angle (degrees) from its
+    /// true desired pose relative to the target (the run metrics' `final_true_error`).
+    pub final_true_error: (f64, f64),
+    /// The first time (s) after which the true error stayed within the true tolerances
+    /// until the run ended; `None` if it never did.
+    pub time_to_true_tolerance_s: Option<f64>,
     /// True distance (mm) and angle (degrees) of the flange from its desired pose at the
     /// last step.
     pub final_flange_error: (f64, f64),
@@ -92,8 +105,12 @@ impl ClosedLoopTrial {
             row.replicate.to_string(),
             row.seed.to_string(),
             self.converged.to_string(),
+            self.success.to_string(),
             self.stop.to_string(),
             self.steps.to_string(),
+            csv_number(Some(self.final_true_error.0)),
+            csv_number(Some(self.final_true_error.1)),
+            csv_number(self.time_to_true_tolerance_s),
             csv_number(Some(self.final_flange_error.0)),
             csv_number(Some(self.final_flange_error.1)),
             csv_number(self.rms_estimation_error.map(|e| e.0)),
@@ -264,7 +281,9 @@ pub fn run_trial(
         scenario.estimators = vec![m];
     }
     let mut observer = TrialObserver {
-        metrics: PbvsAccumulator::new(lower.clone(), upper.clone()).with_image(scenario.camera.size()),
+        metrics: PbvsAccumulator::new(lower.clone(), upper.clone())
+            .with_image(scenario.camera.size())
+            .with_true_tolerances(setup.true_tolerances),
         lower: &lower,
         upper: &upper,
         estimates: 0,
@@ -276,10 +295,16 @@ pub fn run_trial(
         Err(_) if observer.stop.is_none() && observer.metrics.runs.is_empty() => {
             // the estimator could not read the desired image: the run never started
             let (dt, dr) = pose_distance(&setup.start.base_from_flange(), &setup.desired.base_from_flange());
+            let start_camera_from_target =
+                (setup.start.base_from_flange() * setup.flange_from_camera).inverse() * setup.base_from_target;
+            let (ct, cr) = true_camera_error(&start_camera_from_target, &setup.desired_camera_from_target());
             return Ok(ClosedLoopTrial {
                 converged: false,
+                success: setup.true_tolerances.within(ct, cr),
                 stop: DESIRED_IMAGE_FAILED,
                 steps: 0,
+                final_true_error: (ct * 1e3, cr.to_degrees()),
+                time_to_true_tolerance_s: None,
                 final_flange_error: (dt * 1e3, dr.to_degrees()),
                 rms_estimation_error: None,
                 max_feature_excursion_px: None,
@@ -303,8 +328,11 @@ pub fn run_trial(
     };
     Ok(ClosedLoopTrial {
         converged: m.converged,
+        success: m.success,
         stop,
         steps: m.steps,
+        final_true_error: (m.final_true_error_mm, m.final_true_error_deg),
+        time_to_true_tolerance_s: m.time_to_true_tolerance_s,
         final_flange_error: (m.final_flange_error_mm, m.final_flange_error_deg),
         rms_estimation_error,
         max_feature_excursion_px: m.feature_excursion_px.is_finite().then_some(m.feature_excursion_px),
@@ -344,7 +372,15 @@ impl ErrorHistogram {
     }
 }
 
-/// The summary of one closed-loop cell in `summary.json`.
+/// A rate and its 95 % Wilson interval ([`crate::stats::wilson`]).
+fn rate(k: u64, n: u64) -> (f64, Option<[f64; 2]>) {
+    (k as f64 / n.max(1) as f64, crate::stats::wilson_ci95(k, n))
+}
+
+/// The summary of one closed-loop cell in `summary.json`. Every rate has its 95 % Wilson
+/// interval (`_ci95`), every median and 95th percentile its 95 % distribution-free interval
+/// from order statistics (`null` when the cell has too few values: 6 for a median, 59 for
+/// a 95th percentile), every RMS its CLT interval ([`crate::stats::rms`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClosedLoopCell {
     /// The cell.
@@ -352,26 +388,94 @@ pub struct ClosedLoopCell {
     pub key: CellKey,
     /// Trials in the cell.
     pub trials: u64,
-    /// Trials that converged.
+    /// Trials that converged: the law's own stop test fired.
     pub converged: u64,
     /// `converged / trials`.
+    pub converged_rate: f64,
+    /// Its 95 % Wilson interval.
+    pub converged_ci95: Option<[f64; 2]>,
+    /// Trials that succeeded: the final true error within the true tolerances.
+    pub successes: u64,
+    /// `successes / trials`.
     pub success_rate: f64,
+    /// Its 95 % Wilson interval.
+    pub success_ci95: Option<[f64; 2]>,
     /// Median steps to converge, over the converged trials (`null` when none did).
     pub steps_median: Option<u64>,
+    /// Its 95 % interval.
+    pub steps_median_ci95: Option<[u64; 2]>,
     /// 95th percentile of the steps to converge, over the converged trials.
     pub steps_p95: Option<u64>,
+    /// Its 95 % interval.
+    pub steps_p95_ci95: Option<[u64; 2]>,
+    /// Trials whose true error came within the true tolerances and stayed there.
+    pub reached_true_tolerance: u64,
+    /// Median time to true tolerance (s), over the trials that reached it.
+    pub time_to_true_tolerance_s_median: Option<f64>,
+    /// Its 95 % interval.
+    pub time_to_true_tolerance_s_median_ci95: Option<[f64; 2]>,
+    /// Its 95th percentile (s).
+    pub time_to_true_tolerance_s_p95: Option<f64>,
+    /// Its 95 % interval.
+    pub time_to_true_tolerance_s_p95_ci95: Option<[f64; 2]>,
+    /// Median final true error over all trials (mm).
+    pub final_true_error_mm_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_true_error_mm_median_ci95: Option<[f64; 2]>,
+    /// Its 95th percentile (mm).
+    pub final_true_error_mm_p95: Option<f64>,
+    /// Its 95 % interval.
+    pub final_true_error_mm_p95_ci95: Option<[f64; 2]>,
+    /// Median final true angle error over all trials (degrees).
+    pub final_true_error_deg_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_true_error_deg_median_ci95: Option<[f64; 2]>,
+    /// Its 95th percentile (degrees).
+    pub final_true_error_deg_p95: Option<f64>,
+    /// Its 95 % interval.
+    pub final_true_error_deg_p95_ci95: Option<[f64; 2]>,
     /// Median final true flange error over all trials (mm).
     pub final_flange_error_mm_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_flange_error_mm_median_ci95: Option<[f64; 2]>,
     /// Its 95th percentile (mm).
     pub final_flange_error_mm_p95: Option<f64>,
+    /// Its 95 % interval.
+    pub final_flange_error_mm_p95_ci95: Option<[f64; 2]>,
     /// Median final true flange angle error over all trials (degrees).
     pub final_flange_error_deg_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_flange_error_deg_median_ci95: Option<[f64; 2]>,
     /// Its 95th percentile (degrees).
     pub final_flange_error_deg_p95: Option<f64>,
+    /// Its 95 % interval.
+    pub final_flange_error_deg_p95_ci95: Option<[f64; 2]>,
     /// Median over the trials of their RMS estimation error (mm).
     pub rms_estimation_error_mm_median: Option<f64>,
+    /// Its 95 % interval.
+    pub rms_estimation_error_mm_median_ci95: Option<[f64; 2]>,
     /// Median over the trials of their RMS estimation error (degrees).
     pub rms_estimation_error_deg_median: Option<f64>,
+    /// Its 95 % interval.
+    pub rms_estimation_error_deg_median_ci95: Option<[f64; 2]>,
+    /// The RMS estimation error over the trials (mm): √ of the mean over the trials of
+    /// their mean squared error, each trial one unit.
+    pub rms_estimation_error_mm: Option<f64>,
+    /// Its 95 % CLT interval.
+    pub rms_estimation_error_mm_ci95: Option<[f64; 2]>,
+    /// The same in degrees.
+    pub rms_estimation_error_deg: Option<f64>,
+    /// Its 95 % CLT interval.
+    pub rms_estimation_error_deg_ci95: Option<[f64; 2]>,
+    /// `rms_estimation_error_mm` ÷ the Cramér–Rao bound at the desired pose at this noise
+    /// (`null` without noise).
+    pub estimation_error_mm_crlb_ratio: Option<f64>,
+    /// Its 95 % interval (the bound fixed).
+    pub estimation_error_mm_crlb_ratio_ci95: Option<[f64; 2]>,
+    /// The same in degrees.
+    pub estimation_error_deg_crlb_ratio: Option<f64>,
+    /// Its 95 % interval.
+    pub estimation_error_deg_crlb_ratio_ci95: Option<[f64; 2]>,
     /// Trials per stop reason.
     pub stops: BTreeMap<&'static str, u64>,
     /// The distribution of the final true flange error.
@@ -383,11 +487,17 @@ pub struct ClosedLoopCell {
 pub struct CellAccumulator {
     trials: u64,
     converged: u64,
+    successes: u64,
     steps: IntCounts,
+    time_to_true: LogSketch,
+    true_mm: LogSketch,
+    true_deg: LogSketch,
     final_mm: LogSketch,
     final_deg: LogSketch,
     estimation_mm: LogSketch,
     estimation_deg: LogSketch,
+    estimation_ms_mm: MeanSquare,
+    estimation_ms_deg: MeanSquare,
     stops: BTreeMap<&'static str, u64>,
     histogram: ErrorHistogram,
 }
@@ -404,11 +514,17 @@ impl CellAccumulator {
         CellAccumulator {
             trials: 0,
             converged: 0,
+            successes: 0,
             steps: IntCounts::default(),
+            time_to_true: LogSketch::default(),
+            true_mm: LogSketch::default(),
+            true_deg: LogSketch::default(),
             final_mm: LogSketch::default(),
             final_deg: LogSketch::default(),
             estimation_mm: LogSketch::default(),
             estimation_deg: LogSketch::default(),
+            estimation_ms_mm: MeanSquare::default(),
+            estimation_ms_deg: MeanSquare::default(),
             stops: BTreeMap::new(),
             histogram: ErrorHistogram::new(tolerance_mm),
         }
@@ -421,31 +537,83 @@ impl CellAccumulator {
             self.converged += 1;
             self.steps.add(t.steps as u64);
         }
+        self.successes += u64::from(t.success);
+        if let Some(s) = t.time_to_true_tolerance_s {
+            self.time_to_true.add(s);
+        }
+        self.true_mm.add(t.final_true_error.0);
+        self.true_deg.add(t.final_true_error.1);
         self.final_mm.add(t.final_flange_error.0);
         self.final_deg.add(t.final_flange_error.1);
         if let Some((mm, deg)) = t.rms_estimation_error {
             self.estimation_mm.add(mm);
             self.estimation_deg.add(deg);
+            // a trial's RMS squared is its mean squared error: the mean over trials of
+            // those is the pooled mean square with each trial one unit
+            self.estimation_ms_mm.add(mm);
+            self.estimation_ms_deg.add(deg);
         }
         *self.stops.entry(t.stop).or_insert(0) += 1;
         self.histogram.add(t.final_flange_error.0);
     }
 
-    /// The summary.
-    pub fn finish(&self, key: &CellKey) -> ClosedLoopCell {
+    /// The summary; `crlb` is the bound at the desired pose at the cell's noise (mm,
+    /// degrees), for the ratios.
+    pub fn finish(&self, key: &CellKey, crlb: Option<(f64, f64)>) -> ClosedLoopCell {
+        let (converged_rate, converged_ci95) = rate(self.converged, self.trials);
+        let (success_rate, success_ci95) = rate(self.successes, self.trials);
+        let ratio = |ms: &MeanSquare, bound: Option<f64>| match bound {
+            Some(b) if b > 0.0 => (ms.rms().map(|r| r / b), ms.ratio_ci95(b)),
+            _ => (None, None),
+        };
+        let (mm_ratio, mm_ratio_ci) = ratio(&self.estimation_ms_mm, crlb.map(|b| b.0));
+        let (deg_ratio, deg_ratio_ci) = ratio(&self.estimation_ms_deg, crlb.map(|b| b.1));
         ClosedLoopCell {
             key: key.clone(),
             trials: self.trials,
             converged: self.converged,
-            success_rate: self.converged as f64 / self.trials.max(1) as f64,
+            converged_rate,
+            converged_ci95,
+            successes: self.successes,
+            success_rate,
+            success_ci95,
             steps_median: self.steps.quantile(0.5),
+            steps_median_ci95: self.steps.quantile_ci95(0.5),
             steps_p95: self.steps.quantile(0.95),
+            steps_p95_ci95: self.steps.quantile_ci95(0.95),
+            reached_true_tolerance: self.time_to_true.len(),
+            time_to_true_tolerance_s_median: self.time_to_true.quantile(0.5),
+            time_to_true_tolerance_s_median_ci95: self.time_to_true.quantile_ci95(0.5),
+            time_to_true_tolerance_s_p95: self.time_to_true.quantile(0.95),
+            time_to_true_tolerance_s_p95_ci95: self.time_to_true.quantile_ci95(0.95),
+            final_true_error_mm_median: self.true_mm.quantile(0.5),
+            final_true_error_mm_median_ci95: self.true_mm.quantile_ci95(0.5),
+            final_true_error_mm_p95: self.true_mm.quantile(0.95),
+            final_true_error_mm_p95_ci95: self.true_mm.quantile_ci95(0.95),
+            final_true_error_deg_median: self.true_deg.quantile(0.5),
+            final_true_error_deg_median_ci95: self.true_deg.quantile_ci95(0.5),
+            final_true_error_deg_p95: self.true_deg.quantile(0.95),
+            final_true_error_deg_p95_ci95: self.true_deg.quantile_ci95(0.95),
             final_flange_error_mm_median: self.final_mm.quantile(0.5),
+            final_flange_error_mm_median_ci95: self.final_mm.quantile_ci95(0.5),
             final_flange_error_mm_p95: self.final_mm.quantile(0.95),
+            final_flange_error_mm_p95_ci95: self.final_mm.quantile_ci95(0.95),
             final_flange_error_deg_median: self.final_deg.quantile(0.5),
+            final_flange_error_deg_median_ci95: self.final_deg.quantile_ci95(0.5),
             final_flange_error_deg_p95: self.final_deg.quantile(0.95),
+            final_flange_error_deg_p95_ci95: self.final_deg.quantile_ci95(0.95),
             rms_estimation_error_mm_median: self.estimation_mm.quantile(0.5),
+            rms_estimation_error_mm_median_ci95: self.estimation_mm.quantile_ci95(0.5),
             rms_estimation_error_deg_median: self.estimation_deg.quantile(0.5),
+            rms_estimation_error_deg_median_ci95: self.estimation_deg.quantile_ci95(0.5),
+            rms_estimation_error_mm: self.estimation_ms_mm.rms(),
+            rms_estimation_error_mm_ci95: self.estimation_ms_mm.rms_ci95(),
+            rms_estimation_error_deg: self.estimation_ms_deg.rms(),
+            rms_estimation_error_deg_ci95: self.estimation_ms_deg.rms_ci95(),
+            estimation_error_mm_crlb_ratio: mm_ratio,
+            estimation_error_mm_crlb_ratio_ci95: mm_ratio_ci,
+            estimation_error_deg_crlb_ratio: deg_ratio,
+            estimation_error_deg_crlb_ratio_ci95: deg_ratio_ci,
             stops: self.stops.clone(),
             final_error_histogram: self.histogram.clone(),
         }

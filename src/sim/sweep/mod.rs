@@ -7,17 +7,22 @@
 //! - [`closed_loop`]: one closed-loop trial (the PBVS loop of [`crate::sim::pbvs`] with an
 //!   observer that keeps a few running sums, nothing per step) and a cell's summary.
 //! - [`pose`]: one pose-estimation trial and a cell's summary.
-//! - [`stats`]: quantiles in bounded memory.
+//! - [`stats`]: quantiles in bounded memory, and their intervals.
+//! - [`compare`]: the paired comparisons of `summary.json`, from `trials.csv` read back.
 //!
-//! **Determinism.** Trial `i` (its row in `trials.csv`) is a pure function of the sweep
-//! and `i`: its seed is [`trial_seed`]`(seed, i)`, its random start or pose comes from the
-//! sweep's seed and the start's (pose's) index alone, so every cell sees the same starts.
+//! **Determinism and common random numbers.** Trial `i` (its row in `trials.csv`) is a
+//! pure function of the sweep and `i`: its seed is [`trial_seed`] of its [`DrawKey`] (the
+//! start or pose index, the noise level, the outlier fraction, the model-error case —
+//! never the estimator or the law), its random start or pose comes from the sweep's seed
+//! and the start's (pose's) index alone. So every cell sees the same starts, and trials
+//! that differ only in estimator or law see the same random draws: they are paired.
 //! Trials run on all cores through rayon, in blocks; each block's rows are handed on and
 //! folded into the cell summaries in trial order, so the outputs are the same, byte for
 //! byte, whatever the number of threads. Memory does not grow with the number of trials:
 //! rows are streamed and the summaries keep counts ([`stats`]).
 
 pub mod closed_loop;
+pub mod compare;
 pub mod pose;
 pub mod spec;
 pub mod stats;
@@ -58,10 +63,55 @@ fn stream_seed(seed: u64, stream: Stream, index: u64) -> u64 {
     splitmix64(seed ^ splitmix64(index ^ ((stream as u64) << 56)))
 }
 
-/// The seed of trial `index` of a sweep seeded `seed`: the scenario seed its run uses
-/// (pixel noise, outliers, the desired image).
-pub fn trial_seed(seed: u64, index: u64) -> u64 {
-    stream_seed(seed, Stream::Trial, index)
+/// What a trial's random draws depend on, and all they depend on (see [`trial_seed`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DrawKey {
+    /// The random start (closed loop) or pose (pose estimation) index.
+    pub replicate: u64,
+    /// Pixel noise σ (px).
+    pub noise_px: f64,
+    /// Fraction of outliers.
+    pub outlier_fraction: f64,
+    /// The model-error case (an index into the sweep's list of cases; 0, the only case,
+    /// until sweeps take model errors).
+    pub model_error_case: u64,
+    /// A pose-estimation sweep's distance (m) and off-axis angle (degrees): grid axes that
+    /// change the scene, not the method.
+    pub pose_cell: Option<(f64, f64)>,
+}
+
+/// A number's bits as a seed word, with −0 read as +0 (the two compare equal).
+fn seed_word(x: f64) -> u64 {
+    (x + 0.0).to_bits()
+}
+
+/// The seed of a trial of a sweep seeded `seed`: the scenario seed its run uses, which
+/// draws its pixel noise, its outliers and its desired image (the random start, or pose,
+/// comes from its own stream keyed by the replicate alone, [`closed_loop::draw_start`],
+/// [`pose::random_pose`]).
+///
+/// **Common random numbers.** The seed is a function of the sweep's seed and the
+/// [`DrawKey`] alone — the replicate, the noise level, the outlier fraction, the
+/// model-error case (and a pose sweep's distance and angle) — never of the estimator or
+/// the law. So trials that differ only in estimator or law see the same draws: the same
+/// start, the same desired image, the same noise on the first frame (and on every frame
+/// while the features in view are the same), and their outcomes are paired
+/// ([`compare`]). This is the one place that guarantees it; `tests/sweep.rs` checks the
+/// first frame's image points across estimators and laws.
+pub fn trial_seed(seed: u64, key: &DrawKey) -> u64 {
+    let (distance, angle) = key.pose_cell.unwrap_or((0.0, 0.0));
+    let words = [
+        key.replicate,
+        seed_word(key.noise_px),
+        seed_word(key.outlier_fraction),
+        key.model_error_case,
+        u64::from(key.pose_cell.is_some()),
+        seed_word(distance),
+        seed_word(angle),
+    ];
+    words
+        .iter()
+        .fold(stream_seed(seed, Stream::Trial, 0), |h, &w| splitmix64(h ^ w))
 }
 
 /// One cell of the grid.
@@ -412,10 +462,28 @@ impl Sweep {
         ((index / r) as usize, (index % r) as usize)
     }
 
+    /// What the random draws of trial `index` depend on ([`trial_seed`]).
+    pub fn draw_key(&self, index: u64) -> DrawKey {
+        let (cell, replicate) = self.locate(index);
+        let key = &self.cells[cell];
+        DrawKey {
+            replicate: replicate as u64,
+            noise_px: key.noise_px,
+            outlier_fraction: key.outlier_fraction,
+            model_error_case: 0,
+            pose_cell: key.distance_m.zip(key.off_axis_deg),
+        }
+    }
+
+    /// The seed of trial `index` ([`trial_seed`] of its [`DrawKey`]).
+    pub fn seed_of(&self, index: u64) -> u64 {
+        trial_seed(self.seed, &self.draw_key(index))
+    }
+
     /// Run trial `index`.
     pub fn run_trial(&self, index: u64) -> Result<TrialRow, String> {
         let (cell, replicate) = self.locate(index);
-        let seed = trial_seed(self.seed, index);
+        let seed = self.seed_of(index);
         let outcome = match &self.grid {
             SweepGrid::ClosedLoop(g) => {
                 TrialOutcome::ClosedLoop(closed_loop::run_trial(self, g, cell, replicate, seed)?)
@@ -445,7 +513,7 @@ impl Sweep {
             self,
             &self.cells[cell],
             q_deg,
-            trial_seed(self.seed, index),
+            self.seed_of(index),
             g.max_steps,
         ))
     }
@@ -735,63 +803,103 @@ pub struct SweepSummary {
     pub trials: u64,
     /// Trials per cell.
     pub trials_per_cell: usize,
+    /// The tolerances of success of a closed-loop sweep (the base's
+    /// `pbvs.true_tolerances`): a trial succeeds when its final true error is within both.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub true_tolerances: Option<TrueTolerancesMm>,
     /// The Cramér–Rao bound per noise level ([`Sweep::crlb`]).
     pub crlb: Vec<CrlbEntry>,
     /// One summary per cell, in trial order.
     pub cells: Vec<CellSummary>,
+    /// The paired comparisons ([`compare`]), when they were made.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comparisons: Option<compare::Comparisons>,
+}
+
+/// True tolerances in report units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrueTolerancesMm {
+    /// Translation (mm).
+    pub translation_mm: f64,
+    /// Rotation (degrees).
+    pub rotation_deg: f64,
+}
+
+/// A percentage and its interval: `52.5 [45.6–59.3]`.
+fn percent_ci(rate: f64, ci: Option<[f64; 2]>) -> String {
+    match ci {
+        Some([lo, hi]) => format!("{:.1} [{:.1}–{:.1}]", 100.0 * rate, 100.0 * lo, 100.0 * hi),
+        None => format!("{:.1}", 100.0 * rate),
+    }
+}
+
+/// A value and its interval: `1.23 [1.10–1.40]`, `—` for none.
+fn value_ci(x: Option<f64>, ci: Option<[f64; 2]>, digits: usize) -> String {
+    match (x, ci) {
+        (Some(v), Some([lo, hi])) => format!("{v:.digits$} [{lo:.digits$}–{hi:.digits$}]"),
+        (Some(v), None) => format!("{v:.digits$}"),
+        _ => "—".to_string(),
+    }
 }
 
 impl SweepSummary {
-    /// A plain-text table for the terminal, one line per cell.
+    /// A plain-text table for the terminal, one line per cell, every rate and median with
+    /// its 95 % interval in brackets; then the paired comparisons, when made.
     pub fn table(&self) -> String {
         let opt = |x: Option<f64>, digits: usize| x.map_or("—".to_string(), |v| format!("{v:.digits$}"));
         let mut out = format!(
-            "{} — {} trials, {} per cell\n",
+            "{} — {} trials, {} per cell; [95 % intervals]\n",
             self.name, self.trials, self.trials_per_cell
         );
+        if let Some(t) = &self.true_tolerances {
+            out.push_str(&format!(
+                "converged: the law's stop test fired; success: the final true error within {} mm and {}°\n",
+                t.translation_mm, t.rotation_deg
+            ));
+        }
         let closed_loop = matches!(self.cells.first(), Some(CellSummary::ClosedLoop(_)));
         if closed_loop {
             out.push_str(&format!(
-                "{:<15} {:<8} {:>6} {:>6} {:>8} {:>11} {:>15} {:>15} {:>13}\n",
+                "{:<15} {:<8} {:>5} {:>5} {:>19} {:>19} {:>14} {:>19} {:>22} {:>20} {:>13}\n",
                 "estimator",
                 "law",
                 "σ px",
                 "outl.",
-                "success",
-                "steps p50/95",
-                "flange mm p50/95",
-                "flange ° p50/95",
+                "converged %",
+                "success %",
+                "steps p50",
+                "true mm p50",
+                "true ° p50",
+                "to true tol. s p50",
                 "est. mm / °"
             ));
         } else {
             out.push_str(&format!(
-                "{:<15} {:>6} {:>6} {:>7} {:>6} {:>6} {:>10} {:>7} {:>10} {:>7}\n",
-                "estimator", "σ px", "outl.", "dist m", "off °", "fails", "RMS mm", "×CRLB", "RMS °", "×CRLB"
+                "{:<15} {:>5} {:>5} {:>6} {:>5} {:>19} {:>22} {:>20} {:>24} {:>20}\n",
+                "estimator", "σ px", "outl.", "dist m", "off °", "fails %", "RMS mm", "÷ CRLB", "RMS °", "÷ CRLB"
             ));
         }
         for c in &self.cells {
             match c {
                 CellSummary::ClosedLoop(c) => out.push_str(&format!(
-                    "{:<15} {:<8} {:>6} {:>6} {:>7.1}% {:>11} {:>15} {:>15} {:>13}\n",
+                    "{:<15} {:<8} {:>5} {:>5} {:>19} {:>19} {:>14} {:>19} {:>22} {:>20} {:>13}\n",
                     c.key.source.name(),
                     c.key.law.as_deref().unwrap_or(""),
                     c.key.noise_px,
                     c.key.outlier_fraction,
-                    100.0 * c.success_rate,
-                    format!(
-                        "{}/{}",
-                        c.steps_median.map_or("—".into(), |s| s.to_string()),
-                        c.steps_p95.map_or("—".into(), |s| s.to_string())
-                    ),
-                    format!(
-                        "{}/{}",
-                        opt(c.final_flange_error_mm_median, 2),
-                        opt(c.final_flange_error_mm_p95, 2)
-                    ),
-                    format!(
-                        "{}/{}",
-                        opt(c.final_flange_error_deg_median, 3),
-                        opt(c.final_flange_error_deg_p95, 3)
+                    percent_ci(c.converged_rate, c.converged_ci95),
+                    percent_ci(c.success_rate, c.success_ci95),
+                    match (c.steps_median, c.steps_median_ci95) {
+                        (Some(m), Some([lo, hi])) => format!("{m} [{lo}–{hi}]"),
+                        (Some(m), None) => m.to_string(),
+                        _ => "—".into(),
+                    },
+                    value_ci(c.final_true_error_mm_median, c.final_true_error_mm_median_ci95, 2),
+                    value_ci(c.final_true_error_deg_median, c.final_true_error_deg_median_ci95, 3),
+                    value_ci(
+                        c.time_to_true_tolerance_s_median,
+                        c.time_to_true_tolerance_s_median_ci95,
+                        2
                     ),
                     format!(
                         "{}/{}",
@@ -800,19 +908,22 @@ impl SweepSummary {
                     ),
                 )),
                 CellSummary::Pose(c) => out.push_str(&format!(
-                    "{:<15} {:>6} {:>6} {:>7} {:>6} {:>6} {:>10} {:>7} {:>10} {:>7}\n",
+                    "{:<15} {:>5} {:>5} {:>6} {:>5} {:>19} {:>22} {:>20} {:>24} {:>20}\n",
                     c.key.source.name(),
                     c.key.noise_px,
                     c.key.outlier_fraction,
                     c.key.distance_m.unwrap_or(0.0),
                     c.key.off_axis_deg.unwrap_or(0.0),
-                    c.failures,
-                    opt(c.rms_translation_mm, 3),
-                    opt(c.translation_ratio, 3),
-                    opt(c.rms_rotation_deg, 4),
-                    opt(c.rotation_ratio, 3),
+                    percent_ci(c.failure_rate, c.failure_ci95),
+                    value_ci(c.rms_translation_mm, c.rms_translation_mm_ci95, 3),
+                    value_ci(c.translation_ratio, c.translation_ratio_ci95, 3),
+                    value_ci(c.rms_rotation_deg, c.rms_rotation_deg_ci95, 4),
+                    value_ci(c.rotation_ratio, c.rotation_ratio_ci95, 3),
                 )),
             }
+        }
+        if let Some(c) = &self.comparisons {
+            out.push_str(&c.table());
         }
         out
     }
@@ -872,14 +983,27 @@ pub fn run(
         done = end;
         on_progress(done, total);
     }
+    let crlb = sweep.crlb();
+    let bound_at = |noise: f64| {
+        crlb.iter()
+            .find(|b| b.noise_px == noise && b.distance_m.is_none())
+            .and_then(|b| b.translation_mm.zip(b.rotation_deg))
+    };
     let cells = accumulators
         .iter()
         .zip(&sweep.cells)
         .map(|(a, key)| match a {
-            CellAccumulator::ClosedLoop(a) => CellSummary::ClosedLoop(a.finish(key)),
+            CellAccumulator::ClosedLoop(a) => CellSummary::ClosedLoop(a.finish(key, bound_at(key.noise_px))),
             CellAccumulator::Pose(a) => CellSummary::Pose(a.finish(key)),
         })
         .collect();
+    let true_tolerances = match &sweep.grid {
+        SweepGrid::ClosedLoop(g) => g.laws.first().map(|(_, s)| TrueTolerancesMm {
+            translation_mm: s.true_tolerances.translation_m * 1e3,
+            rotation_deg: s.true_tolerances.rotation_rad.to_degrees(),
+        }),
+        SweepGrid::PoseEstimation(_) => None,
+    };
     Ok(SweepSummary {
         name: sweep.spec.name.clone(),
         description: sweep.spec.description.clone(),
@@ -888,8 +1012,10 @@ pub fn run(
         seed: sweep.seed,
         trials: total,
         trials_per_cell: sweep.replicates(),
-        crlb: sweep.crlb(),
+        true_tolerances,
+        crlb,
         cells,
+        comparisons: None,
     })
 }
 
@@ -925,8 +1051,54 @@ mod tests {
                 }
             }
         }
-        assert_eq!(trial_seed(1, 5), trial_seed(1, 5));
-        assert_ne!(trial_seed(1, 5), trial_seed(2, 5));
+        let key = DrawKey {
+            replicate: 5,
+            noise_px: 0.5,
+            outlier_fraction: 0.0,
+            model_error_case: 0,
+            pose_cell: None,
+        };
+        assert_eq!(trial_seed(1, &key), trial_seed(1, &key));
+        assert_ne!(trial_seed(1, &key), trial_seed(2, &key));
+        // every part of the key changes the seed; −0 is +0
+        let mut seen = std::collections::HashSet::new();
+        for k in [
+            key,
+            DrawKey { replicate: 6, ..key },
+            DrawKey { noise_px: 1.0, ..key },
+            DrawKey {
+                outlier_fraction: 0.1,
+                ..key
+            },
+            DrawKey {
+                model_error_case: 1,
+                ..key
+            },
+            DrawKey {
+                pose_cell: Some((0.0, 0.0)),
+                ..key
+            },
+            DrawKey {
+                pose_cell: Some((0.5, 0.0)),
+                ..key
+            },
+            DrawKey {
+                pose_cell: Some((0.5, 5.0)),
+                ..key
+            },
+        ] {
+            assert!(seen.insert(trial_seed(1, &k)), "{k:?}");
+        }
+        assert_eq!(
+            trial_seed(
+                1,
+                &DrawKey {
+                    outlier_fraction: -0.0,
+                    ..key
+                }
+            ),
+            trial_seed(1, &key)
+        );
         // SplitMix64 of 0 (reference value of the published generator's first output
         // from state 0)
         assert_eq!(splitmix64(0), 0xe220_a839_7b1d_cdaf);

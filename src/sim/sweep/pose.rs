@@ -20,6 +20,7 @@ use crate::geometry::{pose_distance, pose_vector_error, vector_from_pose, Pose};
 use crate::sim::metrics::{report_scale, ComponentValues};
 use crate::sim::pbvs::PoseSource;
 use crate::sim::rng_from_seed;
+use crate::stats::{MeanSquare, MeanSquareRatio};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::Serialize;
@@ -186,23 +187,41 @@ pub struct PoseCell {
     pub trials: u64,
     /// Trials where the estimator returned an error.
     pub failures: u64,
+    /// `failures / trials`.
+    pub failure_rate: f64,
+    /// Its 95 % Wilson interval.
+    pub failure_ci95: Option<[f64; 2]>,
     /// RMS distance of the estimated target origin from the true one (mm), over the
     /// trials with an estimate.
     pub rms_translation_mm: Option<f64>,
+    /// Its 95 % CLT interval ([`crate::stats::rms`]).
+    pub rms_translation_mm_ci95: Option<[f64; 2]>,
     /// RMS rotation angle error (degrees).
     pub rms_rotation_deg: Option<f64>,
+    /// Its 95 % CLT interval.
+    pub rms_rotation_deg_ci95: Option<[f64; 2]>,
     /// The bound for the same trials: `√(mean of the per-trial bounds²)` (mm).
     pub crlb_translation_mm: Option<f64>,
     /// The same for the rotation (degrees).
     pub crlb_rotation_deg: Option<f64>,
     /// `rms_translation_mm / crlb_translation_mm` (`null` without noise).
     pub translation_ratio: Option<f64>,
+    /// Its 95 % interval: the delta-method interval of a ratio of two means (the error's
+    /// and the bound's, both per trial; [`crate::stats::rms`]), over the trials with an
+    /// estimate and a bound.
+    pub translation_ratio_ci95: Option<[f64; 2]>,
     /// `rms_rotation_deg / crlb_rotation_deg`.
     pub rotation_ratio: Option<f64>,
+    /// Its 95 % interval.
+    pub rotation_ratio_ci95: Option<[f64; 2]>,
     /// Median distance error (mm).
     pub median_translation_mm: Option<f64>,
+    /// Its 95 % distribution-free interval.
+    pub median_translation_mm_ci95: Option<[f64; 2]>,
     /// Median rotation angle error (degrees).
     pub median_rotation_deg: Option<f64>,
+    /// Its 95 % distribution-free interval.
+    pub median_rotation_deg_ci95: Option<[f64; 2]>,
     /// Mean error per component of the pose vector (estimate − truth; mm, degrees): the
     /// bias. `null` without estimates.
     pub bias: Option<ComponentValues>,
@@ -223,6 +242,10 @@ pub struct CellAccumulator {
     bound_sum_sq: (f64, f64),
     translation: LogSketch,
     rotation: LogSketch,
+    ms_translation: MeanSquare,
+    ms_rotation: MeanSquare,
+    ratio_translation: MeanSquareRatio,
+    ratio_rotation: MeanSquareRatio,
 }
 
 impl CellAccumulator {
@@ -240,11 +263,15 @@ impl CellAccumulator {
                 }
                 self.translation.add(e.translation_mm);
                 self.rotation.add(e.rotation_deg);
+                self.ms_translation.add(e.translation_mm);
+                self.ms_rotation.add(e.rotation_deg);
                 // the bound of the trials the RMS is over
                 if let Some((bt, br)) = t.crlb {
                     self.bounded += 1;
                     self.bound_sum_sq.0 += bt * bt;
                     self.bound_sum_sq.1 += br * br;
+                    self.ratio_translation.add(e.translation_mm, bt);
+                    self.ratio_rotation.add(e.rotation_deg, br);
                 }
             }
             Err(_) => self.failures += 1,
@@ -267,14 +294,22 @@ impl CellAccumulator {
             key: key.clone(),
             trials: self.trials,
             failures: self.failures,
+            failure_rate: self.failures as f64 / self.trials.max(1) as f64,
+            failure_ci95: crate::stats::wilson_ci95(self.failures, self.trials),
             rms_translation_mm: rms_t,
+            rms_translation_mm_ci95: self.ms_translation.rms_ci95(),
             rms_rotation_deg: rms_r,
+            rms_rotation_deg_ci95: self.ms_rotation.rms_ci95(),
             crlb_translation_mm: crlb_t,
             crlb_rotation_deg: crlb_r,
             translation_ratio: ratio(rms_t, crlb_t),
+            translation_ratio_ci95: ratio(rms_t, crlb_t).and(self.ratio_translation.ratio_ci95()),
             rotation_ratio: ratio(rms_r, crlb_r),
+            rotation_ratio_ci95: ratio(rms_r, crlb_r).and(self.ratio_rotation.ratio_ci95()),
             median_translation_mm: self.translation.quantile(0.5),
+            median_translation_mm_ci95: self.translation.quantile_ci95(0.5),
             median_rotation_deg: self.rotation.quantile(0.5),
+            median_rotation_deg_ci95: self.rotation.quantile_ci95(0.5),
             bias: (self.estimates > 0).then(|| {
                 ComponentValues::from_array(std::array::from_fn(|i| self.components_sum[i] / self.estimates as f64))
             }),

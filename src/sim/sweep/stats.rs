@@ -10,12 +10,27 @@
 //! geometric centre of the bin that holds the nearest-rank value, clamped to the smallest
 //! and largest value seen: within [`LogSketch::RELATIVE_ERROR`] (0.12 %) of the exact
 //! answer. Binned values below [`LogSketch::SMALLEST`] count as that value.
+//!
+//! **Intervals.** A quantile's 95 % interval is `[x₍ₗ₎, x₍ᵤ₎]`, the order statistics at the
+//! ranks of [`crate::stats::order`] (distribution-free; `None` when there are too few
+//! values, e.g. under 59 for the 95th percentile). Both structures answer a value at any
+//! rank ([`IntCounts::at_rank`], [`LogSketch::at_rank`]): exactly for integers and up to
+//! 1024 reals, and within the sketch's 0.12 % beyond, at each end of the interval — so the
+//! interval's ends are the exact order statistics up to that relative error, and its
+//! coverage is the stated one for any value within 0.12 % of them.
 
 use std::collections::BTreeMap;
 
 /// The rank (1-based) of quantile `p` in `n` values, nearest-rank.
 fn nearest_rank(p: f64, n: u64) -> u64 {
     ((p.clamp(0.0, 1.0) * n as f64).ceil() as u64).clamp(1, n)
+}
+
+/// The 95 % interval of quantile `p` of `n` values from a function that reads the value at
+/// a 1-based rank; `None` when n is too small (see the module header).
+pub fn quantile_ci95<T>(n: u64, p: f64, at_rank: impl Fn(u64) -> Option<T>) -> Option<[T; 2]> {
+    let r = crate::stats::quantile_interval_ranks(n, p, crate::stats::LEVEL95)?;
+    Some([at_rank(r.lower_rank)?, at_rank(r.upper_rank)?])
 }
 
 /// Exact counts of non-negative integers; memory grows with the number of distinct values.
@@ -47,7 +62,14 @@ impl IntCounts {
         if self.n == 0 {
             return None;
         }
-        let rank = nearest_rank(p, self.n);
+        self.at_rank(nearest_rank(p, self.n))
+    }
+
+    /// The value at 1-based `rank` in sorted order (`None` outside 1…n).
+    pub fn at_rank(&self, rank: u64) -> Option<u64> {
+        if rank == 0 || rank > self.n {
+            return None;
+        }
         let mut seen = 0;
         for (&value, &count) in &self.counts {
             seen += count;
@@ -56,6 +78,11 @@ impl IntCounts {
             }
         }
         self.counts.keys().next_back().copied()
+    }
+
+    /// The 95 % interval of quantile `p` ([`quantile_ci95`]).
+    pub fn quantile_ci95(&self, p: f64) -> Option<[u64; 2]> {
+        quantile_ci95(self.n, p, |r| self.at_rank(r))
     }
 }
 
@@ -143,7 +170,26 @@ impl LogSketch {
         if self.n == 0 {
             return None;
         }
-        let rank = nearest_rank(p, self.n);
+        self.at_rank(nearest_rank(p, self.n))
+    }
+
+    /// The 95 % interval of quantile `p` ([`quantile_ci95`]), its ends within
+    /// [`Self::RELATIVE_ERROR`] of the order statistics once binned.
+    pub fn quantile_ci95(&self, p: f64) -> Option<[f64; 2]> {
+        if self.n as usize <= Self::EXACT_LIMIT {
+            let mut sorted = self.exact.clone();
+            sorted.sort_by(f64::total_cmp);
+            return quantile_ci95(self.n, p, |r| sorted.get(r as usize - 1).copied());
+        }
+        quantile_ci95(self.n, p, |r| self.at_rank(r))
+    }
+
+    /// The value at 1-based `rank` in sorted order, within [`Self::RELATIVE_ERROR`] once
+    /// binned (`None` outside 1…n).
+    pub fn at_rank(&self, rank: u64) -> Option<f64> {
+        if rank == 0 || rank > self.n {
+            return None;
+        }
         if self.n as usize <= Self::EXACT_LIMIT {
             let mut sorted = self.exact.clone();
             sorted.sort_by(f64::total_cmp);
@@ -232,5 +278,50 @@ mod tests {
         one.add(-1.0);
         assert_eq!(one.len(), 1);
         assert_eq!(LogSketch::default().quantile(0.5), None);
+    }
+
+    /// The intervals read the order statistics at the ranks of `stats::order`: exactly up to
+    /// the exact limit and for integers, within the sketch's error beyond.
+    #[test]
+    fn intervals_are_the_order_statistics_at_the_ranks() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let values: Vec<f64> = (0..5000).map(|_| 10f64.powf(rng.random_range(-2.0..2.0))).collect();
+        let mut sorted = values.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mut s = LogSketch::default();
+        values.iter().for_each(|&v| s.add(v));
+        let mut c = IntCounts::default();
+        values.iter().for_each(|&v| c.add((v * 10.0) as u64));
+        let mut ints: Vec<u64> = values.iter().map(|&v| (v * 10.0) as u64).collect();
+        ints.sort_unstable();
+        for p in [0.5, 0.95] {
+            let r = crate::stats::quantile_interval_ranks(5000, p, 0.95).unwrap();
+            let [lo, hi] = s.quantile_ci95(p).unwrap();
+            let (elo, ehi) = (sorted[r.lower_rank as usize - 1], sorted[r.upper_rank as usize - 1]);
+            assert!((lo / elo - 1.0).abs() <= LogSketch::RELATIVE_ERROR, "{lo} {elo}");
+            assert!((hi / ehi - 1.0).abs() <= LogSketch::RELATIVE_ERROR, "{hi} {ehi}");
+            assert!(lo <= s.quantile(p).unwrap() && s.quantile(p).unwrap() <= hi);
+            assert_eq!(
+                c.quantile_ci95(p).unwrap(),
+                [ints[r.lower_rank as usize - 1], ints[r.upper_rank as usize - 1]]
+            );
+            // exact below the limit
+            let mut small = LogSketch::default();
+            values[..100].iter().for_each(|&v| small.add(v));
+            let mut sv = values[..100].to_vec();
+            sv.sort_by(f64::total_cmp);
+            let r = crate::stats::quantile_interval_ranks(100, p, 0.95).unwrap();
+            assert_eq!(
+                small.quantile_ci95(p).unwrap(),
+                [sv[r.lower_rank as usize - 1], sv[r.upper_rank as usize - 1]]
+            );
+        }
+        // too few for a p95 interval
+        let mut few = LogSketch::default();
+        values[..58].iter().for_each(|&v| few.add(v));
+        assert_eq!(few.quantile_ci95(0.95), None);
+        assert!(few.quantile_ci95(0.5).is_some());
+        assert_eq!(c.at_rank(0), None);
+        assert_eq!(c.at_rank(5001), None);
     }
 }
