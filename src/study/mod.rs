@@ -195,6 +195,14 @@ pub fn median(values: impl IntoIterator<Item = f64>) -> Option<f64> {
     })
 }
 
+/// The 95 % distribution-free interval of the median of some values (order statistics,
+/// [`crate::stats::order`]); `None` below 6 values. Non-finite values are left out.
+pub fn median_ci95(values: impl IntoIterator<Item = f64>) -> Option<[f64; 2]> {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    crate::stats::order::quantile_ci95_sorted(&v, 0.5)
+}
+
 /// Sums of an error per component, for its mean (the bias) and RMS.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ComponentSums {

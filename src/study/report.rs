@@ -579,6 +579,11 @@ fn claim2_findings(c: &Claim2, k: &EkfStudy) -> String {
     out
 }
 
+/// An interval as `lo–hi`, `—` for none.
+fn range(ci: Option<[f64; 2]>, digits: usize) -> String {
+    ci.map_or("—".into(), |[a, b]| format!("{}–{}", f(a, digits), f(b, digits)))
+}
+
 fn stop_tables(s: &ServoStudy) -> String {
     let mut noise: Vec<f64> = s.stop.iter().map(|c| c.noise_px).collect();
     noise.sort_by(f64::total_cmp);
@@ -600,16 +605,30 @@ fn stop_tables(s: &ServoStudy) -> String {
         format!("{title}\n\n{}", table(&header, &rows))
     };
     [
-        table_of("Success rate and median steps to converge (of the converged)", &|c| {
-            format!("{} % · {}", f(100.0 * c.success_rate, 1), num(c.steps_median, 0))
-        }),
-        table_of("True flange error at the stop, median (mm / °)", &|c| {
-            format!(
-                "{} / {}",
-                num(c.final_error_mm_median, 2),
-                num(c.final_error_deg_median, 3)
-            )
-        }),
+        table_of(
+            "Converged (the loop's stop test fired), % of the trials [95 % Wilson interval], and median steps to converge, of the converged [95 % interval from order statistics]",
+            &|c| {
+                format!(
+                    "{} % [{}] · {} [{}]",
+                    f(100.0 * c.success_rate, 1),
+                    range(c.converged_ci95.map(|[a, b]| [100.0 * a, 100.0 * b]), 1),
+                    num(c.steps_median, 0),
+                    range(c.steps_median_ci95, 0)
+                )
+            },
+        ),
+        table_of(
+            "True flange error at the stop, median (mm / °) [95 % intervals from order statistics]",
+            &|c| {
+                format!(
+                    "{} [{}] / {} [{}]",
+                    num(c.final_error_mm_median, 2),
+                    range(c.final_error_mm_median_ci95, 2),
+                    num(c.final_error_deg_median, 3),
+                    range(c.final_error_deg_median_ci95, 3)
+                )
+            },
+        ),
         table_of(
             "Joint-rate jitter over the last steps, median (°/s), and the RMS estimation error in the loop, median (mm / °)",
             &|c| {

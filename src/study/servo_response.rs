@@ -20,7 +20,7 @@
 //!   bias by about √K), to see how much of the error the desired image makes.
 
 use super::measures::JitterWindow;
-use super::{median, stream_seed, Stream};
+use super::{median, median_ci95, stream_seed, Stream};
 use crate::estimate::Method;
 use crate::robot::{ArmRobot, RobotModel};
 use crate::sim::metrics::PbvsAccumulator;
@@ -170,14 +170,24 @@ pub struct StopCell {
     pub noise_px: f64,
     /// Trials.
     pub trials: u64,
-    /// Trials that converged ÷ trials.
+    /// Trials that converged (the loop's stop test fired) ÷ trials: the convergence rate
+    /// (named before the terms converged / success were fixed; the sweeps' `success_rate`
+    /// is the true one).
     pub success_rate: f64,
+    /// Its 95 % Wilson interval.
+    pub converged_ci95: Option<[f64; 2]>,
     /// Median steps of the converged trials.
     pub steps_median: Option<f64>,
+    /// Its 95 % interval from order statistics (`None` below 6 converged trials).
+    pub steps_median_ci95: Option<[f64; 2]>,
     /// Median true flange error at the stop (mm), over all trials.
     pub final_error_mm_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_error_mm_median_ci95: Option<[f64; 2]>,
     /// Median true flange angle at the stop (degrees).
     pub final_error_deg_median: Option<f64>,
+    /// Its 95 % interval.
+    pub final_error_deg_median_ci95: Option<[f64; 2]>,
     /// Median joint-rate jitter over the last steps (deg/s).
     pub jitter_deg_s_median: Option<f64>,
     /// Median over the trials of their RMS estimation error (mm; 0 for the truth).
@@ -385,7 +395,7 @@ fn run_trial(sweep: &Sweep, setup_template: &PbvsSetup, plan: &TrialPlan) -> Res
     run.name = plan.variant.name.to_string();
     let window = plan.settle_window.unwrap_or(plan.jitter_window);
     let mut observer = TrialObserver {
-        metrics: PbvsAccumulator::new(lower, upper),
+        metrics: PbvsAccumulator::new(lower, upper).with_true_tolerances(setup.true_tolerances),
         jitter: JitterWindow::new(window),
         errors: VecDeque::with_capacity(window + 1),
         window,
@@ -523,9 +533,13 @@ fn stop_cell(plan: &TrialPlan, trials: &[LoopTrial]) -> StopCell {
         noise_px: plan.noise_px,
         trials: trials.len() as u64,
         success_rate: converged.len() as f64 / trials.len().max(1) as f64,
+        converged_ci95: crate::stats::wilson_ci95(converged.len() as u64, trials.len() as u64),
         steps_median: median(converged.iter().map(|t| t.steps as f64)),
+        steps_median_ci95: median_ci95(converged.iter().map(|t| t.steps as f64)),
         final_error_mm_median: median(trials.iter().map(|t| t.final_error.0)),
+        final_error_mm_median_ci95: median_ci95(trials.iter().map(|t| t.final_error.0)),
         final_error_deg_median: median(trials.iter().map(|t| t.final_error.1)),
+        final_error_deg_median_ci95: median_ci95(trials.iter().map(|t| t.final_error.1)),
         jitter_deg_s_median: median(trials.iter().filter_map(|t| t.jitter_deg_s)),
         estimation_error_mm_median: median(trials.iter().filter_map(|t| t.estimation_error.map(|e| e.0))),
         estimation_error_deg_median: median(trials.iter().filter_map(|t| t.estimation_error.map(|e| e.1))),
