@@ -30,10 +30,12 @@
 //!
 //! **Memory.** A first scan of `trials.csv` notes where each cell's rows begin (one number
 //! per cell); then each group's cells are read (a seek to each), `members × trials per cell`
-//! rows of 56 bytes, and freed before the next group. The tests hold one pair's
-//! differences (16 bytes a trial) and the Hodges–Lehmann estimate stores at most 2²⁰ Walsh
-//! averages (8 MiB), selecting beyond. So the second pass needs about
-//! `56·members·trials per cell + 8 MiB`, whatever the number of groups.
+//! rows of 40 bytes, and freed before the next group. One pair's test holds its
+//! differences, their ranks and copies, about 64 bytes a pair, and the Hodges–Lehmann
+//! estimate stores at most 2²⁰ Walsh averages (8 MiB), selecting beyond. So the second pass
+//! needs about `40·members·trials per cell + 64·trials per cell + 8 MiB`, whatever the
+//! number of groups (measured: 19.6 MB peak for the whole run of 2 × 50 000 trials, 15.1 MB
+//! for 100 000 trials of one estimator, which have nothing to compare).
 
 use super::{Sweep, SweepGrid};
 use crate::stats::{
