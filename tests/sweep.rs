@@ -353,7 +353,8 @@ fn trials_that_differ_only_in_estimator_or_law_see_the_same_draws() {
     v["laws"] = json!(["paper", "c*Mc", "ibvs"]);
     let s = sweep(&v);
     // (noise, outliers, start) → the first frame and the desired image, from trial's run
-    let mut seen: Vec<((u64, u64, usize), (Vec<(f64, f64)>, Vec<(f64, f64)>, u64))> = Vec::new();
+    type Draws = (Vec<(f64, f64)>, Vec<(f64, f64)>, u64);
+    let mut seen: Vec<((u64, u64, usize), Draws)> = Vec::new();
     for index in 0..s.trials() {
         let (cell, start) = s.locate(index);
         let key = &s.cells[cell];

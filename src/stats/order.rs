@@ -107,7 +107,8 @@ mod tests {
     /// 1.17.1): the narrowest reaching 0.95, the largest coverage, the smaller l.
     #[test]
     fn pairs_match_a_brute_force_search_with_scipy() {
-        let cases: [((u64, f64), Option<(u64, u64, f64)>); 11] = [
+        type Case = ((u64, f64), Option<(u64, u64, f64)>);
+        let cases: [Case; 11] = [
             ((200, 0.5), Some((86, 114, 0.951998533946168))),
             ((59, 0.95), Some((50, 59, 0.9508618638358861))),
             ((58, 0.95), None),

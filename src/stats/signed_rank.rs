@@ -288,7 +288,7 @@ fn interval_rank(n: usize) -> Option<(u64, f64)> {
             }
             cdf += p;
         }
-        return (k >= 1 && 2 * k <= total + 1).then(|| (k, 1.0 - 2.0 * cdf));
+        return (k >= 1 && 2 * k <= total + 1).then_some((k, 1.0 - 2.0 * cdf));
     }
     let nf = n as f64;
     let k = (nf * (nf + 1.0) / 4.0 - Z95 * (nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0).sqrt() + 0.5).floor();

@@ -321,7 +321,7 @@ pub fn compare<R: BufRead + Seek>(sweep: &Sweep, csv: &mut R) -> Result<Comparis
     let mut starts = Vec::with_capacity(sweep.cells.len());
     let mut rows = 0u64;
     loop {
-        if rows % replicates == 0 && (rows / replicates) < sweep.cells.len() as u64 {
+        if rows.is_multiple_of(replicates) && (rows / replicates) < sweep.cells.len() as u64 {
             starts.push(offset);
         }
         let n = read_line(csv, &mut line)?;

@@ -777,6 +777,8 @@ pub struct CrlbEntry {
 }
 
 /// The summary of one cell.
+// one per cell, never per trial: the closed-loop variant's size (its intervals) costs nothing
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum CellSummary {
@@ -929,6 +931,8 @@ impl SweepSummary {
     }
 }
 
+// one per cell, never per trial
+#[allow(clippy::large_enum_variant)]
 enum CellAccumulator {
     ClosedLoop(closed_loop::CellAccumulator),
     Pose(pose::CellAccumulator),
