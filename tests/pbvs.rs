@@ -848,7 +848,10 @@ fn features_leaving_the_image_stop_the_run_cleanly() {
         match v {
             Value::Number(n) => n.as_f64().is_some_and(f64::is_finite),
             Value::Array(a) => a.iter().all(all_finite),
-            Value::Object(o) => o.values().all(all_finite),
+            // a run that never stayed within its true tolerances has no time to them
+            Value::Object(o) => o
+                .iter()
+                .all(|(k, v)| (k == "time_to_true_tolerance_s" && v.is_null()) || all_finite(v)),
             Value::Null => false,
             _ => true,
         }
