@@ -15,20 +15,22 @@ use crate::doc_tables::{self, BlockDifference};
 use serde_json::Value;
 
 /// The generated blocks, in document order.
-pub const BLOCKS: [&str; 5] = [
+pub const BLOCKS: [&str; 6] = [
     "results-pose-estimation",
     "results-pbvs",
     "results-servo-laws",
     "results-ekf-control-input",
     "results-outliers",
+    "results-sweep",
 ];
 
 /// The guide's pages that hold generated blocks (file names under `docs/`) and the blocks
 /// each holds.
-pub const DOCUMENTS: [(&str, &[&str]); 3] = [
+pub const DOCUMENTS: [(&str, &[&str]); 4] = [
     ("paper.md", &["results-pose-estimation", "results-pbvs"]),
     ("laws.md", &["results-servo-laws", "results-ekf-control-input"]),
     ("estimators.md", &["results-outliers"]),
+    ("sweeps.md", &["results-sweep"]),
 ];
 
 /// Why the tables could not be built: the report lacks a run or a field.
@@ -327,6 +329,79 @@ fn ekf_control_input(report: &Value) -> Result<String, TablesError> {
     Ok(out)
 }
 
+/// A rate and its interval as percentages: `95 % [76–99]`.
+fn rate_with_interval(cell: &Value, rate: &str, interval: &str, context: &str) -> Result<String, TablesError> {
+    let p = number(cell, rate, context)?;
+    let ci = cell[interval]
+        .as_array()
+        .filter(|a| a.len() == 2)
+        .ok_or_else(|| missing(format!("{context}: `{interval}`")))?;
+    let end = |i: usize| {
+        ci[i]
+            .as_f64()
+            .ok_or_else(|| missing(format!("{context}: `{interval}[{i}]`")))
+    };
+    Ok(format!(
+        "{:.0} % [{:.0}–{:.0}]",
+        100.0 * p,
+        100.0 * end(0)?,
+        100.0 * end(1)?
+    ))
+}
+
+/// The report's sweep: per estimator and noise level, converged and success with their
+/// intervals, and the median final true error.
+fn sweep(report: &Value) -> Result<String, TablesError> {
+    let context = "the report's sweep";
+    let summary = report["sweeps"]
+        .as_array()
+        .and_then(|s| s.first())
+        .map(|s| &s["summary"])
+        .ok_or_else(|| missing(context))?;
+    let cells = summary["cells"]
+        .as_array()
+        .ok_or_else(|| missing(format!("{context}: `cells`")))?;
+    let mut noise: Vec<f64> = Vec::new();
+    let mut sources: Vec<&str> = Vec::new();
+    for c in cells {
+        let n = number(c, "noise_px", context)?;
+        if !noise.contains(&n) {
+            noise.push(n);
+        }
+        let s = c["estimator"]
+            .as_str()
+            .ok_or_else(|| missing(format!("{context}: `estimator`")))?;
+        if !sources.contains(&s) {
+            sources.push(s);
+        }
+    }
+    let mut out = String::from("| in the loop |");
+    for n in &noise {
+        out.push_str(&format!(" σ = {n} px |"));
+    }
+    out.push_str(&format!("\n|---|{}\n", "---|".repeat(noise.len())));
+    for s in &sources {
+        out.push_str(&format!("| {} |", display(s)));
+        for n in &noise {
+            let c = cells
+                .iter()
+                .find(|c| c["estimator"].as_str() == Some(s) && c["noise_px"].as_f64() == Some(*n))
+                .ok_or_else(|| missing(format!("{context}: the cell {s} at {n} px")))?;
+            let error = match c["final_true_error_mm_median"].as_f64() {
+                Some(e) => format!("{e:.2} mm"),
+                None => "—".into(),
+            };
+            out.push_str(&format!(
+                " {} / {} / {error} |",
+                rate_with_interval(c, "converged_rate", "converged_ci95", context)?,
+                rate_with_interval(c, "success_rate", "success_ci95", context)?,
+            ));
+        }
+        out.push('\n');
+    }
+    Ok(out)
+}
+
 /// Every block of [`BLOCKS`], built from a report (`report.json` as JSON).
 pub fn result_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, TablesError> {
     Ok(vec![
@@ -335,6 +410,7 @@ pub fn result_blocks(report: &Value) -> Result<Vec<(&'static str, String)>, Tabl
         (BLOCKS[2], servo_laws(report)?),
         (BLOCKS[3], ekf_control_input(report)?),
         (BLOCKS[4], outliers(report)?),
+        (BLOCKS[5], sweep(report)?),
     ])
 }
 
