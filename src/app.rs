@@ -2,9 +2,7 @@
 //! with its metrics, and estimate a pose from a user's correspondences. Ties the core
 //! (`sim`) to the recorder (`record`).
 
-use crate::camera::Intrinsics;
-use crate::estimate::{make_estimator, EstimatorParams, Method, Refine};
-use crate::geometry::{rpy_from_rotation, vector_from_pose, Pose};
+use crate::estimate::{Method, Refine};
 use crate::record::{self, Recording, Sink};
 use crate::scenario::Scenario;
 use crate::sim::metrics::{
@@ -13,8 +11,7 @@ use crate::sim::metrics::{
 use crate::sim::pbvs::{self, PbvsObserver, PbvsRunEnd, PbvsRunStart, PbvsSetup, PbvsStep};
 use crate::sim::pose_estimation;
 use crate::trace::Trace;
-use nalgebra::{Point2, Point3};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::PathBuf;
 
 pub mod result_tables;
@@ -259,129 +256,22 @@ fn run_pbvs(
     Ok((metrics, path))
 }
 
-/// The input of `vservo estimate`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EstimateInput {
-    /// Intrinsics in pixels.
-    pub camera: Intrinsics,
-    /// Points in the object frame (m).
-    pub object_points: Vec<[f64; 3]>,
-    /// Their pixels.
-    pub image_points: Vec<[f64; 2]>,
-    /// The estimators' parameters, as in a scenario (optional; defaults otherwise).
-    #[serde(default)]
-    pub estimator_params: EstimatorParams,
-}
-
-/// A pose of the object in the camera frame, as `vservo estimate` prints it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EstimatedPose {
-    /// The rotation of `camera_from_object`, as three rows.
-    pub rotation: [[f64; 3]; 3],
-    /// Its translation (m).
-    pub translation: [f64; 3],
-    /// `[roll, pitch, yaw]` (rad), `R = Rz(roll)·Ry(pitch)·Rx(yaw)` (eq. 1).
-    pub rpy: [f64; 3],
-    /// RMS reprojection error (pixels).
-    pub reprojection_rms_px: Option<f64>,
-}
-
-impl EstimatedPose {
-    fn new(pose: &Pose, reprojection_rms_px: Option<f64>) -> Self {
-        let r = pose.rotation.to_rotation_matrix();
-        let m = r.matrix();
-        let t = vector_from_pose(pose);
-        EstimatedPose {
-            rotation: std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)])),
-            translation: [t[0], t[1], t[2]],
-            rpy: rpy_from_rotation(&r),
-            reprojection_rms_px,
-        }
-    }
-}
-
-/// The output of `vservo estimate`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EstimateOutput {
-    /// The method used.
-    pub method: String,
-    /// `"lm"` when the pose was refined afterwards (absent otherwise).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub refine: Option<String>,
-    /// The estimate.
-    #[serde(flatten)]
-    pub pose: EstimatedPose,
-    /// Iterations the method used.
-    pub iterations: usize,
-    /// The second solution, ranked by reprojection error (IPPE's other planar pose).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub alternative: Option<EstimatedPose>,
-    /// One flag per correspondence: an inlier of the estimate (RANSAC).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub inliers: Option<Vec<bool>>,
-}
+pub use crate::correspondences::{EstimateInput, EstimateOutput, EstimatedPose};
 
 /// Parse `vservo estimate` input; `source` names it in errors.
 pub fn parse_estimate_input(text: &str, source: &str) -> Result<EstimateInput, AppError> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let input: EstimateInput = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let message = crate::scenario::suggest_known_name(&e.into_inner().to_string());
-        AppError::Input(format!("{source}: {path}: {message}"))
-    })?;
-    input
-        .estimator_params
-        .validate()
-        .map_err(|(field, message)| AppError::Input(format!("{source}: estimator_params.{field}: {message}")))?;
-    Ok(input)
+    crate::correspondences::parse_estimate_input(text, source).map_err(AppError::Input)
 }
 
-/// Run one estimator on a user's correspondences; `refine` (`--refine lm`) asks for the
-/// Levenberg–Marquardt refinement after it, on top of the input's `estimator_params`.
+/// Run one estimator on a user's correspondences ([`crate::correspondences::estimate`]);
+/// `source` names the input in errors.
 pub fn estimate(
     method: Method,
     refine: Refine,
     input: &EstimateInput,
     source: &str,
 ) -> Result<EstimateOutput, AppError> {
-    if method.is_stateful() {
-        let one_shot: Vec<&str> = Method::ALL
-            .iter()
-            .filter(|m| !m.is_stateful())
-            .map(|m| m.as_str())
-            .collect();
-        return Err(AppError::Input(format!(
-            "{source}: method `{method}` tracks a sequence of frames; use one of {} on one set of correspondences",
-            one_shot.join(", ")
-        )));
-    }
-    let object: Vec<Point3<f64>> = input
-        .object_points
-        .iter()
-        .map(|p| Point3::new(p[0], p[1], p[2]))
-        .collect();
-    let image: Vec<Point2<f64>> = input.image_points.iter().map(|p| Point2::new(p[0], p[1])).collect();
-    let mut params = input.estimator_params;
-    if refine == Refine::Lm {
-        params.set_refine(method, Refine::Lm);
-    }
-    let mut estimator = make_estimator(method, &params, 1.0);
-    let est = estimator
-        .estimate(&input.camera, &object, &image)
-        .map_err(|e| AppError::Input(format!("{source}: {e}")))?;
-    let refined =
-        params.refine_for(method) == Refine::Lm || (method == Method::Ransac && params.ransac.refine == Refine::Lm);
-    Ok(EstimateOutput {
-        method: method.as_str().to_string(),
-        refine: refined.then(|| "lm".to_string()),
-        pose: EstimatedPose::new(&est.camera_from_target, est.reprojection_rms_px),
-        iterations: est.iterations,
-        alternative: est
-            .alternative
-            .map(|a| EstimatedPose::new(&a.camera_from_target, Some(a.reprojection_rms_px))),
-        inliers: estimator.inliers().map(|f| f.to_vec()),
-    })
+    crate::correspondences::estimate(method, refine, input).map_err(|e| AppError::Input(format!("{source}: {e}")))
 }
 
 /// Run a scenario once per estimator in one recording: the scenario's own estimator

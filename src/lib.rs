@@ -24,6 +24,7 @@
 pub mod app;
 pub mod camera;
 pub mod control;
+pub mod correspondences;
 pub mod crlb;
 pub mod doc_tables;
 pub mod estimate;
