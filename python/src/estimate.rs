@@ -127,15 +127,20 @@ pub fn estimate_batch<'py>(
     for (i, frame) in iter.enumerate() {
         let frame = frame?;
         let prefix = format!("frames[{i}]: ");
-        let pair: Vec<Bound<'py, PyAny>> = frame
-            .extract::<(Bound<'py, PyAny>, Bound<'py, PyAny>)>()
-            .map(|(o, m)| vec![o, m])
-            .map_err(|_| {
-                convert::type_error(format!(
-                    "{prefix}expected a pair (object_points, image_points), got {}",
-                    frame.get_type().name().map(|n| n.to_string()).unwrap_or_default()
-                ))
-            })?;
+        // a tuple or a list of two
+        let pair: Vec<Bound<'py, PyAny>> = match frame.cast::<PyTuple>() {
+            Ok(t) => t.iter().collect(),
+            Err(_) => match frame.cast::<PyList>() {
+                Ok(l) => l.iter().collect(),
+                Err(_) => Vec::new(),
+            },
+        };
+        if pair.len() != 2 {
+            return Err(convert::type_error(format!(
+                "{prefix}expected a pair (object_points, image_points), got {}",
+                frame.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+            )));
+        }
         inputs.push(input(&options, &pair[0], &pair[1], &prefix)?);
     }
     let outcomes: Vec<Result<_, String>> = py.detach(|| {

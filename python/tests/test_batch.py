@@ -64,6 +64,11 @@ def test_an_empty_batch_and_a_tuple_of_frames():
     batch = tuple(frames(3, seed=4))
     results, errors = vservo.estimate_batch("epnp", CAMERAS[0], batch)
     assert len(results) == 3 and errors == {}
+    # each frame a tuple or a list of two
+    as_lists = vservo.estimate_batch("epnp", CAMERAS[0], [list(f) for f in batch])[0]
+    assert [r.to_dict() for r in as_lists] == [r.to_dict() for r in results]
+    with pytest.raises(TypeError, match=r"^frames\[0\]: expected a pair \(object_points, image_points\), got tuple$"):
+        vservo.estimate_batch("epnp", CAMERAS[0], [(*batch[0], batch[0][0])])
 
 
 def test_a_frame_of_the_wrong_shape_or_type_raises_before_any_is_estimated():
