@@ -3,6 +3,7 @@ with the same parameters and defaults, the same classes with the same members.""
 
 import ast
 import inspect
+import sys
 from pathlib import Path
 
 import vservo
@@ -54,9 +55,11 @@ def test_classes_match_the_stub():
         if name == "EstimateError":
             assert issubclass(runtime, ValueError)
             continue
-        assert set(members) - {"__init__"} == public, name
+        assert set(members) - {"__new__"} == public, name
         for member, fn in members.items():
-            if member == "__init__":
+            if member == "__new__":
+                if sys.version_info < (3, 10):
+                    continue  # abi3 classes carry their signature from CPython 3.10 on
                 assert parameters(fn)[1:] == runtime_parameters(runtime), name
             elif any(isinstance(d, ast.Name) and d.id == "property" for d in fn.decorator_list):
                 assert inspect.isdatadescriptor(getattr(runtime, member)), (name, member)

@@ -1,35 +1,48 @@
 """Types of vservo's extension module (re-exported by ``vservo``)."""
 
-from typing import Any, Dict, List, Literal, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Literal, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
+__all__ = [
+    "estimate",
+    "estimate_batch",
+    "crlb",
+    "Ekf",
+    "PoseEstimate",
+    "AlternativePose",
+    "PoseBound",
+    "EstimateError",
+    "METHODS",
+    "__version__",
+]
 
 #: The methods :func:`estimate` takes: ``posit``, ``posit-centroid``, ``epnp``,
 #: ``epnp-gn``, ``sqpnp``, ``ippe``, ``ransac`` (the EKF is :class:`Ekf`).
 METHODS: List[str]
 
-Method = Literal["posit", "posit-centroid", "epnp", "epnp-gn", "sqpnp", "ippe", "ransac"]
-Refine = Optional[Literal["lm", "none"]]
+_Method = Literal["posit", "posit-centroid", "epnp", "epnp-gn", "sqpnp", "ippe", "ransac"]
+_Refine = Optional[Literal["lm", "none"]]
 
 #: A 3×3 camera matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` or ``(fx, fy, cx, cy)``,
 #: in pixels.
-CameraMatrix = Union[npt.ArrayLike, Sequence[float]]
+_CameraMatrix = Union[npt.ArrayLike, Sequence[float]]
 
 #: An ``N×3`` (object points, metres) or ``N×2`` (pixels) array of float32 or float64,
 #: or nested lists of floats.
-Points = Union[npt.NDArray[np.float64], npt.NDArray[np.float32], Sequence[Sequence[float]]]
+_Points = Union[npt.NDArray[np.float64], npt.NDArray[np.float32], Sequence[Sequence[float]]]
 
 #: A dict shaped like a scenario's ``estimator_params``, e.g.
 #: ``{"ransac": {"threshold_px": 3}, "lm": {"max_iterations": 20}}``.
-EstimatorParams = Mapping[str, Any]
+_EstimatorParams = Mapping[str, Any]
 
 class EstimateError(ValueError):
     """An estimator found no pose (too few points, a degenerate configuration, no solution
     in front of the camera…); the message is vservo's."""
 
+@final
 class AlternativePose:
     """The other solution of an ambiguous problem: IPPE's second planar pose."""
 
@@ -49,6 +62,7 @@ class AlternativePose:
     def reprojection_rms_px(self) -> Optional[float]:
         """Its RMS reprojection error (pixels)."""
 
+@final
 class PoseEstimate:
     """The pose of the object in the camera frame, ``camera_from_target``:
     ``P_c = R·P_o + t``. Each array property returns a new array."""
@@ -87,6 +101,7 @@ class PoseEstimate:
     def to_dict(self) -> Dict[str, Any]:
         """The estimate as ``vservo estimate`` prints it (its JSON object)."""
 
+@final
 class PoseBound:
     """The Cramér–Rao bound of a pose at one noise level."""
 
@@ -108,13 +123,13 @@ class PoseBound:
         """The number of points that entered the bound."""
 
 def estimate(
-    method: Method,
-    K: CameraMatrix,
-    object_points: Points,
-    image_points: Points,
+    method: _Method,
+    K: _CameraMatrix,
+    object_points: _Points,
+    image_points: _Points,
     distortion: None = None,
-    refine: Refine = None,
-    params: Optional[EstimatorParams] = None,
+    refine: _Refine = None,
+    params: Optional[_EstimatorParams] = None,
 ) -> PoseEstimate:
     """The pose of an object from its points (``N×3``, object frame, metres) and their
     pixels (``N×2``), by one of :data:`METHODS`, as ``vservo estimate`` computes it.
@@ -126,12 +141,12 @@ def estimate(
     unknown method, a skewed ``K``) or :class:`EstimateError` (no pose)."""
 
 def estimate_batch(
-    method: Method,
-    K: CameraMatrix,
-    frames: Sequence[Tuple[Points, Points]],
+    method: _Method,
+    K: _CameraMatrix,
+    frames: Sequence[Tuple[_Points, _Points]],
     distortion: None = None,
-    refine: Refine = None,
-    params: Optional[EstimatorParams] = None,
+    refine: _Refine = None,
+    params: Optional[_EstimatorParams] = None,
 ) -> Tuple[List[Optional[PoseEstimate]], Dict[int, str]]:
     """:func:`estimate` on many frames ``(object_points, image_points)`` (their point
     counts may differ), in parallel on every core, without the GIL.
@@ -140,9 +155,9 @@ def estimate_batch(
     by frame index. A frame of the wrong type or shape raises before any is estimated."""
 
 def crlb(
-    K: CameraMatrix,
+    K: _CameraMatrix,
     camera_from_target: npt.ArrayLike,
-    object_points: Points,
+    object_points: _Points,
     sigma_px: float,
 ) -> PoseBound:
     """The Cramér–Rao bound of the pose ``camera_from_target`` (4×4) estimated from every
@@ -150,24 +165,25 @@ def crlb(
     coordinate. Raises ``ValueError`` when the points do not determine the pose or one is
     behind the camera."""
 
+@final
 class Ekf:
     """The paper's 12-state extended Kalman filter over a fixed set of object points, one
     :meth:`update` per camera frame ``period`` seconds apart. ``r`` (px²) and ``q`` set
     the measurement and process noise variances (the paper's 1000 and 0.01); ``params``
     is a scenario's ``estimator_params`` (its ``ekf`` section is used)."""
 
-    def __init__(
-        self,
-        K: CameraMatrix,
-        object_points: Points,
+    def __new__(
+        cls,
+        K: _CameraMatrix,
+        object_points: _Points,
         period: float,
         r: Optional[float] = None,
         q: Optional[float] = None,
-        params: Optional[EstimatorParams] = None,
-    ) -> None: ...
+        params: Optional[_EstimatorParams] = None,
+    ) -> "Ekf": ...
     def update(
         self,
-        image_points: Points,
+        image_points: _Points,
         twist: Optional[npt.ArrayLike] = None,
         ids: Optional[Sequence[int]] = None,
     ) -> PoseEstimate:
