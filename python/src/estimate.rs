@@ -92,7 +92,8 @@ pub fn estimate(
 ) -> PyResult<PoseEstimate> {
     let options = options(method, K, distortion, refine, params)?;
     let input = input(&options, object_points, image_points, "")?;
-    // other Python threads run while it computes (releasing the GIL costs ~0.1 µs)
+    // other Python threads run while it computes (the whole call costs 1.3–1.5 µs more
+    // than the core, docs/python.md)
     py.detach(|| correspondences::estimate(options.method, options.refine, &input))
         .map(PoseEstimate::new)
         .map_err(|e| EstimateError::new_err(e.to_string()))
