@@ -120,14 +120,19 @@ pub fn one_shot_methods() -> Vec<&'static str> {
         .collect()
 }
 
+/// Deserialize JSON text; on failure the path of the field (`ransac.threshold_px`) and
+/// serde's message, with a suggestion when a name is misspelt.
+fn from_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, (String, String)> {
+    let de = &mut serde_json::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        (path, crate::scenario::suggest_known_name(&e.into_inner().to_string()))
+    })
+}
+
 /// Parse `vservo estimate` input; `source` names it in errors.
 pub fn parse_estimate_input(text: &str, source: &str) -> Result<EstimateInput, String> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let input: EstimateInput = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let message = crate::scenario::suggest_known_name(&e.into_inner().to_string());
-        format!("{source}: {path}: {message}")
-    })?;
+    let input: EstimateInput = from_json(text).map_err(|(path, message)| format!("{source}: {path}: {message}"))?;
     input
         .estimator_params
         .validate()
@@ -138,18 +143,12 @@ pub fn parse_estimate_input(text: &str, source: &str) -> Result<EstimateInput, S
 /// Parse and check `estimator_params` alone (a JSON object, as in a scenario); `source`
 /// names it in errors, which give the field relative to it.
 pub fn parse_estimator_params(text: &str, source: &str) -> Result<EstimatorParams, String> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    let params: EstimatorParams = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let message = crate::scenario::suggest_known_name(&e.into_inner().to_string());
-        format!("{source}.{path}: {message}")
-    })?;
+    let params: EstimatorParams = from_json(text).map_err(|(path, message)| format!("{source}.{path}: {message}"))?;
     params
         .validate()
         .map_err(|(field, message)| format!("{source}.{field}: {message}"))?;
     Ok(params)
 }
-
 /// Run one estimator on a user's correspondences; `refine` (`--refine lm`) asks for the
 /// Levenberg–Marquardt refinement after it, on top of the input's `estimator_params`.
 pub fn estimate(method: Method, refine: Refine, input: &EstimateInput) -> Result<EstimateOutput, CorrespondenceError> {

@@ -116,3 +116,30 @@ def short(values, decimals):
     different); texts of up to 15 significant digits it reads exactly. With these inputs the
     CLI and the package get the same numbers, and their outputs can be compared exactly."""
     return np.round(np.asarray(values, dtype=np.float64), decimals)
+
+
+#: A scenario's camera that is not the paper's: fx ≠ fy, the principal point off centre.
+SCENARIO_CAMERA = {
+    "focal_length": 0.006,
+    "pixel_pitch": [1e-5, 1.2e-5],
+    "resolution": [1280, 1024],
+    "principal_point": [600.5, 480.25],
+}
+
+#: A target that is not the cube: seven points of a roughly box-shaped object.
+IRREGULAR_POINTS = [
+    [-0.06, -0.04, -0.03],
+    [0.05, -0.05, -0.02],
+    [0.06, 0.04, -0.04],
+    [-0.05, 0.05, 0.0],
+    [0.0, 0.0, 0.05],
+    [0.04, -0.02, 0.06],
+    [-0.03, 0.03, 0.04],
+]
+
+
+def intrinsics_of(camera):
+    """`Camera::intrinsics`: fx = f/px, fy = f/py, the principal point."""
+    fx = camera["focal_length"] / camera["pixel_pitch"][0]
+    fy = camera["focal_length"] / camera["pixel_pitch"][1]
+    return (fx, fy, *camera["principal_point"])

@@ -8,29 +8,14 @@ import numpy as np
 import pytest
 
 import vservo
-from conftest import cube, rotation, run_cli
+from conftest import IRREGULAR_POINTS, SCENARIO_CAMERA, cube, intrinsics_of, rotation, run_cli
 
-CAMERA = {
-    "focal_length": 0.006,
-    "pixel_pitch": [1e-5, 1.2e-5],
-    "resolution": [1280, 1024],
-    "principal_point": [600.5, 480.25],
-}
-# not the cube: an irregular object
-POINTS = [
-    [-0.06, -0.04, -0.03],
-    [0.05, -0.05, -0.02],
-    [0.06, 0.04, -0.04],
-    [-0.05, 0.05, 0.0],
-    [0.0, 0.0, 0.05],
-    [0.04, -0.02, 0.06],
-]
+CAMERA = SCENARIO_CAMERA
+POINTS = IRREGULAR_POINTS[:6]
 
 
 def intrinsics():
-    fx = CAMERA["focal_length"] / CAMERA["pixel_pitch"][0]
-    fy = CAMERA["focal_length"] / CAMERA["pixel_pitch"][1]
-    return fx, fy, *CAMERA["principal_point"]
+    return intrinsics_of(CAMERA)
 
 
 def nominal_pose(distance_m, off_axis_deg):

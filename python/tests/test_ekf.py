@@ -14,25 +14,11 @@ import numpy as np
 import pytest
 
 import vservo
-from conftest import run_cli
+from conftest import IRREGULAR_POINTS, SCENARIO_CAMERA, intrinsics_of, run_cli
 
 POSE = ["X", "Y", "Z", "roll", "pitch", "yaw"]
-CAMERA = {
-    "focal_length": 0.006,
-    "pixel_pitch": [1e-5, 1.2e-5],  # fx ≠ fy
-    "resolution": [1280, 1024],
-    "principal_point": [600.5, 480.25],  # off the image centre
-}
-# not the cube: seven points of a roughly box-shaped object
-POINTS = [
-    [-0.06, -0.04, -0.03],
-    [0.05, -0.05, -0.02],
-    [0.06, 0.04, -0.04],
-    [-0.05, 0.05, 0.0],
-    [0.0, 0.0, 0.05],
-    [0.04, -0.02, 0.06],
-    [-0.03, 0.03, 0.04],
-]
+CAMERA = SCENARIO_CAMERA
+POINTS = IRREGULAR_POINTS
 PATH = {
     "mean_xyz": [0.02, -0.01, 0.7],
     "mean_rpy_deg": [0, 0, 0],
@@ -46,10 +32,7 @@ EKF = {"r": 50, "q": 0.002, "initial_position_std": 0.02}
 
 
 def intrinsics():
-    fx = CAMERA["focal_length"] / CAMERA["pixel_pitch"][0]
-    fy = CAMERA["focal_length"] / CAMERA["pixel_pitch"][1]
-    cx, cy = CAMERA["principal_point"]
-    return fx, fy, cx, cy
+    return intrinsics_of(CAMERA)
 
 
 def frame(step):
